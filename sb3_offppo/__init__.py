@@ -1,0 +1,12 @@
+"""Off-Policy PPO (Meng et al., AAAI 2023) as a Stable-Baselines3 plugin."""
+
+from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
+
+from sb3_offppo.offppo import OffPolicyPPO
+from sb3_offppo.version import __version__
+
+MlpPolicy = ActorCriticPolicy
+CnnPolicy = ActorCriticCnnPolicy
+MultiInputPolicy = MultiInputActorCriticPolicy
+
+__all__ = ["CnnPolicy", "MlpPolicy", "MultiInputPolicy", "OffPolicyPPO", "__version__"]

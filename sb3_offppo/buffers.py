@@ -1,0 +1,362 @@
+"""Behaviour-aware replay memory for Off-Policy PPO (paper Algorithm 1, "replay memory R").
+
+Layout is time-major ``(time, env)``: ``capacity`` rows of ``n_envs`` columns, written FIFO one
+row per environment step. Each column is one continuous stream of its env across rollouts, so
+the successor of row ``i`` in column ``e`` is row ``i + 1`` of the same column, or, for the newest
+row, :attr:`BehaviourReplayBuffer.next_observations` (the env's current observation). Where an
+episode ended, the successor belongs to a new episode; the flags and the stored terminal
+observation of truncated steps tell V-trace what to bootstrap from (DESIGN.md section 3).
+
+Stored per step: the observation (the *original* one under VecNormalize), the sampled action
+before clipping to the action bounds (the one whose log-probability was taken), the original
+reward, ``log mu(a|s)``, ``terminated``, ``truncated``, and the index of the rollout that
+collected it (for the data-age diagnostic). Observations and rewards are normalised at
+sampling time with the statistics of that moment, as SB3's off-policy replay buffers do.
+"""
+
+import warnings
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import get_action_dim, get_obs_shape
+from stable_baselines3.common.type_aliases import TensorDict
+from stable_baselines3.common.vec_env import VecNormalize
+
+Observation = np.ndarray | dict[str, np.ndarray]
+
+
+class ReplaySegments(NamedTuple):
+    """Contiguous segments drawn from the replay, time-major ``[L, B]`` (``L`` steps, ``B`` segments).
+
+    :param observations: ``[L, B, *obs_shape]`` ``s_t`` (normalised with the current statistics).
+    :param actions: ``[L, B, action_dim]`` stored (unclipped) actions ``a_t``.
+    :param rewards: ``[L, B]`` ``r_t`` (normalised with the current statistics).
+    :param behaviour_log_probs: ``[L, B]`` ``log mu(a_t|s_t)``.
+    :param terminated: ``[L, B]`` float 0/1.
+    :param truncated: ``[L, B]`` float 0/1.
+    :param bootstrap_observations: ``[B, *obs_shape]`` the successor of each segment's last step.
+    :param terminal_observations: ``[n_truncated, *obs_shape]`` terminal observations of the
+        truncated steps, in the order of ``truncated_index``.
+    :param truncated_index: ``(t, b)`` index arrays of the truncated steps.
+    :param ages: ``[L, B]`` how many rollouts ago each step was collected (0 = newest).
+    """
+
+    observations: th.Tensor | TensorDict
+    actions: th.Tensor
+    rewards: th.Tensor
+    behaviour_log_probs: th.Tensor
+    terminated: th.Tensor
+    truncated: th.Tensor
+    bootstrap_observations: th.Tensor | TensorDict
+    terminal_observations: th.Tensor | TensorDict
+    truncated_index: tuple[np.ndarray, np.ndarray]
+    ages: th.Tensor
+
+
+def _storage_dtype(space: spaces.Space) -> np.dtype:
+    # Float observations are kept in float32 (as SB3's RolloutBuffer does): MuJoCo returns
+    # float64 and doubling the replay's memory buys nothing for float32 networks.
+    dtype = np.dtype(space.dtype)
+    return np.dtype(np.float32) if np.issubdtype(dtype, np.floating) else dtype
+
+
+class BehaviourReplayBuffer:
+    """FIFO replay of ``(s, a, r, log mu, terminated, truncated)`` in ``(time, env)`` layout.
+
+    :param buffer_size: capacity in transitions summed over envs (SB3's convention); each env
+        column holds ``buffer_size // n_envs`` steps.
+    :param observation_space: Box, Discrete, MultiDiscrete, MultiBinary, or a Dict of those.
+    :param action_space: the action space.
+    :param device: where sampled tensors go.
+    :param n_envs: number of parallel envs (columns).
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "cpu",
+        n_envs: int = 1,
+    ):
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        if buffer_size < n_envs:
+            raise ValueError(f"buffer_size must be >= n_envs ({n_envs}) so that each env keeps a step, got {buffer_size}")
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.device = th.device(device)
+        self.n_envs = n_envs
+        self.capacity = buffer_size // n_envs
+        self.action_dim = get_action_dim(action_space)
+
+        self.observations = self._allocate_observations(self.capacity)
+        self.actions = np.zeros((self.capacity, n_envs, self.action_dim), dtype=np.float32)
+        self.rewards = np.zeros((self.capacity, n_envs), dtype=np.float32)
+        self.behaviour_log_probs = np.zeros((self.capacity, n_envs), dtype=np.float32)
+        self.terminated = np.zeros((self.capacity, n_envs), dtype=bool)
+        self.truncated = np.zeros((self.capacity, n_envs), dtype=bool)
+        self.rollout_ids = np.zeros(self.capacity, dtype=np.int64)
+        # Terminal observations are only needed for truncated steps, which are rare: a dict keyed
+        # by (row, env) instead of a second observation array of the replay's size.
+        self.terminal_observations: dict[tuple[int, int], Observation] = {}
+        # Successor of the newest row of each column (the env's observation after the last step).
+        self.next_observations: Observation | None = None
+        self.pos = 0
+        self.full = False
+
+    # ------------------------------------------------------------------ storage helpers
+    def _allocate_observations(self, rows: int) -> Observation:
+        if isinstance(self.observation_space, spaces.Dict):
+            return {
+                key: np.zeros((rows, self.n_envs, *get_obs_shape(subspace)), dtype=_storage_dtype(subspace))
+                for key, subspace in self.observation_space.spaces.items()
+            }
+        shape = get_obs_shape(self.observation_space)
+        return np.zeros((rows, self.n_envs, *shape), dtype=_storage_dtype(self.observation_space))
+
+    def _reshape_obs(self, obs: Observation, leading: tuple[int, ...]) -> Observation:
+        """Reshape a batch of observations to ``leading + obs_shape`` (Discrete obs arrive flat)."""
+        if isinstance(self.observation_space, spaces.Dict):
+            assert isinstance(obs, dict)
+            return {
+                key: np.asarray(obs[key]).reshape(*leading, *get_obs_shape(subspace))
+                for key, subspace in self.observation_space.spaces.items()
+            }
+        return np.asarray(obs).reshape(*leading, *get_obs_shape(self.observation_space))
+
+    @staticmethod
+    def _take(obs: Observation, index: Any) -> Observation:
+        if isinstance(obs, dict):
+            return {key: value[index] for key, value in obs.items()}
+        return obs[index]
+
+    @staticmethod
+    def _stack(observations: list[Observation]) -> Observation:
+        if observations and isinstance(observations[0], dict):
+            return {key: np.stack([o[key] for o in observations]) for key in observations[0]}  # type: ignore[index]
+        return np.stack(observations)  # type: ignore[arg-type]
+
+    def size(self) -> int:
+        """Number of stored steps per env column."""
+        return self.capacity if self.full else self.pos
+
+    def _oldest_row(self) -> int:
+        return self.pos if self.full else 0
+
+    def _newest_row(self) -> int:
+        return (self.pos - 1) % self.capacity
+
+    # ------------------------------------------------------------------ writing
+    def add(
+        self,
+        obs: Observation,
+        action: np.ndarray,
+        reward: np.ndarray,
+        behaviour_log_prob: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        terminal_observations: list[Observation | None],
+        next_obs: Observation,
+        rollout_id: int,
+    ) -> None:
+        """Store one step of every env (one row).
+
+        :param obs: ``[n_envs, *obs_shape]`` ``s_t`` (original, un-normalised).
+        :param action: ``[n_envs, action_dim]`` (or ``[n_envs]``) sampled, unclipped ``a_t``.
+        :param reward: ``[n_envs]`` original ``r_t``.
+        :param behaviour_log_prob: ``[n_envs]`` ``log mu(a_t|s_t)``.
+        :param terminated: ``[n_envs]`` bool.
+        :param truncated: ``[n_envs]`` bool.
+        :param terminal_observations: per env, the terminal observation of a truncated step, else None.
+        :param next_obs: ``[n_envs, *obs_shape]`` the env's observation after the step (for a done
+            env, the first observation of its next episode).
+        :param rollout_id: index of the rollout that collected the step.
+        """
+        row = self.pos
+        stored = self._reshape_obs(obs, (self.n_envs,))
+        if isinstance(self.observations, dict):
+            assert isinstance(stored, dict)
+            for key in self.observations:
+                self.observations[key][row] = stored[key]
+        else:
+            self.observations[row] = stored
+        self.actions[row] = np.asarray(action).reshape(self.n_envs, self.action_dim)
+        self.rewards[row] = np.asarray(reward).reshape(self.n_envs)
+        self.behaviour_log_probs[row] = np.asarray(behaviour_log_prob).reshape(self.n_envs)
+        self.terminated[row] = np.asarray(terminated).reshape(self.n_envs)
+        self.truncated[row] = np.asarray(truncated).reshape(self.n_envs)
+        self.rollout_ids[row] = rollout_id
+        for env_idx in range(self.n_envs):
+            self.terminal_observations.pop((row, env_idx), None)
+            terminal_obs = terminal_observations[env_idx]
+            if self.truncated[row, env_idx]:
+                if terminal_obs is None:
+                    raise ValueError(f"env {env_idx} was truncated but no terminal observation was given")
+                self.terminal_observations[(row, env_idx)] = self._reshape_obs(terminal_obs, ())
+        self.next_observations = self._copy_obs(self._reshape_obs(next_obs, (self.n_envs,)))
+        self.pos = (self.pos + 1) % self.capacity
+        if self.pos == 0:
+            self.full = True
+
+    @staticmethod
+    def _copy_obs(obs: Observation) -> Observation:
+        if isinstance(obs, dict):
+            return {key: np.array(value, copy=True) for key, value in obs.items()}
+        return np.array(obs, copy=True)
+
+    def mark_stream_break(self, current_obs: Observation) -> int:
+        """Cut each column whose env no longer continues from the stored successor.
+
+        Called before collecting: if the env was reset or replaced since the last stored step
+        (``learn(reset_num_timesteps=...)``, ``set_env``, a loaded replay), the next stored
+        observation would not be the successor of the newest stored step. That step is then
+        marked truncated, with its true successor as terminal observation, so V-trace
+        bootstraps from it and cuts the trace, exactly as at a time limit.
+
+        :param current_obs: ``[n_envs, *obs_shape]`` the env's current (original) observation.
+        :return: the number of columns that were cut.
+        """
+        if self.size() == 0 or self.next_observations is None:
+            return 0
+        current = self._reshape_obs(current_obs, (self.n_envs,))
+        row = self._newest_row()
+        n_cut = 0
+        for env_idx in range(self.n_envs):
+            if self.terminated[row, env_idx] or self.truncated[row, env_idx]:
+                continue
+            stored = self._take(self.next_observations, env_idx)
+            now = self._take(current, env_idx)
+            if isinstance(stored, dict):
+                assert isinstance(now, dict)
+                same = all(np.array_equal(stored[key], now[key]) for key in stored)
+            else:
+                assert isinstance(now, np.ndarray)
+                same = np.array_equal(stored, now)
+            if not same:
+                self.truncated[row, env_idx] = True
+                self.terminal_observations[(row, env_idx)] = self._copy_obs(stored)
+                n_cut += 1
+        return n_cut
+
+    # ------------------------------------------------------------------ reading
+    def segment_starts_uniform(self, length: int, n_per_env: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n_per_env`` segment starts per column, uniform over ``[0, size - length]`` (logical time, oldest = 0).
+
+        :return: ``(starts, env_indices)``, each ``[n_envs * n_per_env]``.
+        """
+        size = self.size()
+        if not 1 <= length <= size:
+            raise ValueError(f"segment length must be in [1, {size}] (stored steps per env), got {length}")
+        starts = np.random.randint(0, size - length + 1, size=(self.n_envs, n_per_env))
+        env_indices = np.repeat(np.arange(self.n_envs), n_per_env).reshape(self.n_envs, n_per_env)
+        return starts.reshape(-1), env_indices.reshape(-1)
+
+    def segment_starts_newest(self, length: int, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Starts of the ``n_steps // length`` segments that tile the newest ``n_steps`` steps of each column."""
+        size = self.size()
+        if n_steps > size or n_steps % length != 0:
+            raise ValueError(f"cannot tile the newest {n_steps} of {size} steps with segments of {length}")
+        per_env = np.arange(size - n_steps, size, length)
+        starts = np.tile(per_env, self.n_envs)
+        env_indices = np.repeat(np.arange(self.n_envs), len(per_env))
+        return starts, env_indices
+
+    def sample_segments(
+        self,
+        starts: np.ndarray,
+        env_indices: np.ndarray,
+        length: int,
+        current_rollout: int,
+        env: VecNormalize | None = None,
+    ) -> ReplaySegments:
+        """Gather segments ``[start, start + length)`` of the given columns as ``[L, B]`` tensors.
+
+        :param starts: ``[B]`` logical start times (0 = oldest stored step).
+        :param env_indices: ``[B]`` env column of each segment.
+        :param length: ``L``.
+        :param current_rollout: index of the newest rollout, for ``ages``.
+        :param env: VecNormalize whose current statistics normalise observations and rewards.
+        """
+        size = self.size()
+        if np.any(starts < 0) or np.any(starts + length > size):
+            raise ValueError(f"segments must lie within the {size} stored steps per env")
+        oldest = self._oldest_row()
+        logical = starts[None, :] + np.arange(length)[:, None]  # [L, B]
+        rows = (oldest + logical) % self.capacity  # [L, B]
+        cols = np.broadcast_to(env_indices[None, :], rows.shape)  # [L, B]
+
+        observations = self._take(self.observations, (rows, cols))  # [L, B, *obs_shape]
+        # Successor of each segment's last step: the next stored row, or the env's current obs.
+        end = starts + length  # [B] logical index of the successor
+        assert self.next_observations is not None
+        inside = end < size
+        bootstrap = self._take(self.next_observations, env_indices)  # [B, *obs_shape], copy
+        if np.any(inside):
+            inside_rows = (oldest + end[inside]) % self.capacity
+            stored_next = self._take(self.observations, (inside_rows, env_indices[inside]))
+            if isinstance(bootstrap, dict):
+                assert isinstance(stored_next, dict)
+                for key in bootstrap:
+                    bootstrap[key][inside] = stored_next[key]
+            else:
+                bootstrap[inside] = stored_next
+
+        truncated = self.truncated[rows, cols]  # [L, B]
+        t_index, b_index = np.nonzero(truncated)
+        terminal_list = [
+            self.terminal_observations[(int(rows[t, b]), int(cols[t, b]))] for t, b in zip(t_index, b_index, strict=True)
+        ]
+        if terminal_list:
+            terminal = self._stack(terminal_list)
+        else:
+            terminal = self._take(self._allocate_observations(0), (slice(None), 0))  # [0, *obs_shape]
+
+        rewards = self.rewards[rows, cols]
+        if env is not None:
+            observations = env.normalize_obs(observations)
+            bootstrap = env.normalize_obs(bootstrap)
+            if terminal_list:
+                terminal = env.normalize_obs(terminal)
+            rewards = env.normalize_reward(rewards).astype(np.float32)
+
+        ages = current_rollout - self.rollout_ids[rows]
+        return ReplaySegments(
+            observations=self._to_torch_obs(observations),
+            actions=self._to_torch(self.actions[rows, cols]),
+            rewards=self._to_torch(rewards),
+            behaviour_log_probs=self._to_torch(self.behaviour_log_probs[rows, cols]),
+            terminated=self._to_torch(self.terminated[rows, cols].astype(np.float32)),
+            truncated=self._to_torch(truncated.astype(np.float32)),
+            bootstrap_observations=self._to_torch_obs(bootstrap),
+            terminal_observations=self._to_torch_obs(terminal),
+            truncated_index=(t_index, b_index),
+            ages=self._to_torch(ages.astype(np.float32)),
+        )
+
+    def _to_torch(self, array: np.ndarray) -> th.Tensor:
+        return th.as_tensor(np.ascontiguousarray(array), device=self.device)
+
+    def _to_torch_obs(self, obs: Observation) -> th.Tensor | TensorDict:
+        if isinstance(obs, dict):
+            return {key: self._to_torch(value) for key, value in obs.items()}
+        return self._to_torch(obs)
+
+    # ------------------------------------------------------------------ persistence checks
+    def check_compatible(self, other: "BehaviourReplayBuffer") -> None:
+        """Raise ``ValueError`` if ``other`` cannot replace this buffer (spaces, envs, capacity)."""
+        if other.observation_space != self.observation_space:
+            raise ValueError(
+                f"replay observation space {other.observation_space} differs from the model's {self.observation_space}"
+            )
+        if other.action_space != self.action_space:
+            raise ValueError(f"replay action space {other.action_space} differs from the model's {self.action_space}")
+        if other.n_envs != self.n_envs:
+            raise ValueError(f"replay has {other.n_envs} env columns, the model's env has {self.n_envs}")
+        if other.capacity != self.capacity:
+            warnings.warn(
+                f"loaded replay holds {other.capacity} steps per env, the model was configured for {self.capacity}; "
+                "keeping the loaded capacity"
+            )

@@ -1,0 +1,90 @@
+"""The clipped surrogate of Off-Policy PPO (paper Eq. 12) and diagnostics of its weights.
+
+Pure tensor math. Eq. (12) per sample is
+
+    min(r A, clip(r, l, h) A),  r = pi/mu,  l = (pi_old/mu)(1 - eps),  h = (pi_old/mu)(1 + eps).
+
+With ``w = pi_old/mu > 0`` and ``ratio = pi/pi_old`` we have ``r = w * ratio``, ``l = w(1 - eps)``
+and ``h = w(1 + eps)``, hence (DESIGN.md section 2)
+
+    min(r A, clip(r, l, h) A) = w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A),
+
+which is PPO's clipped surrogate weighted by the detached importance weight ``w``. ``w`` comes
+from log-probabilities (``exp(log pi_old - log mu)``) so no huge ``pi/mu`` is ever formed, and
+when ``mu == pi_old`` the objective is PPO's exactly.
+"""
+
+import torch as th
+from stable_baselines3.common.distributions import sum_independent_dims
+from torch.distributions import Distribution, kl_divergence
+
+TorchDistribution = Distribution | list[Distribution]
+
+
+def importance_weights(old_log_prob: th.Tensor, behaviour_log_prob: th.Tensor, weight_cap: float | None = None) -> th.Tensor:
+    """``w = pi_old(a|s) / mu(a|s)``, optionally truncated at ``weight_cap`` (IMPALA-style ``min(w, w_bar)``).
+
+    :param old_log_prob: ``log pi_old(a|s)``: the policy at the start of the update.
+    :param behaviour_log_prob: ``log mu(a|s)``: the policy that collected the action.
+    :param weight_cap: ``w_bar``; ``None`` keeps the paper's untruncated weight.
+    :return: ``w``, detached, same shape as the inputs.
+    """
+    weights = th.exp((old_log_prob - behaviour_log_prob).detach())
+    if weight_cap is not None:
+        weights = th.clamp(weights, max=weight_cap)
+    return weights
+
+
+def clipped_surrogate(
+    log_prob: th.Tensor,
+    old_log_prob: th.Tensor,
+    advantages: th.Tensor,
+    weights: th.Tensor,
+    clip_range: float,
+) -> th.Tensor:
+    """Per-sample Eq. (12): ``w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A)`` (to be maximised).
+
+    :param log_prob: ``log pi(a|s)`` with gradient (the policy being optimised).
+    :param old_log_prob: ``log pi_old(a|s)``, no gradient.
+    :param advantages: ``A_{pi_old}(s, a)``.
+    :param weights: ``w = pi_old/mu`` from :func:`importance_weights` (detached).
+    :param clip_range: ``eps`` > 0.
+    :return: per-sample surrogate, same shape as ``log_prob``.
+    """
+    ratio = th.exp(log_prob - old_log_prob)
+    surrogate_1 = advantages * ratio
+    surrogate_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+    return weights * th.min(surrogate_1, surrogate_2)
+
+
+def effective_sample_size(weights: th.Tensor) -> th.Tensor:
+    """Normalised effective sample size ``(sum w)^2 / (n * sum w^2)`` in ``(0, 1]``; 1 means on-policy."""
+    n = weights.numel()
+    return weights.sum() ** 2 / (n * (weights**2).sum()).clamp(min=th.finfo(weights.dtype).tiny)
+
+
+def weight_quantiles(weights: th.Tensor, quantiles: tuple[float, ...] = (0.05, 0.5, 0.95)) -> th.Tensor:
+    """Quantiles of ``w`` (computed on at most 2^24 samples, torch.quantile's limit)."""
+    flat = weights.flatten()
+    if flat.numel() > 2**24:
+        flat = flat[th.randperm(flat.numel(), device=flat.device)[: 2**24]]
+    return th.quantile(flat, th.tensor(quantiles, dtype=flat.dtype, device=flat.device))
+
+
+def distribution_kl(old: TorchDistribution, new: TorchDistribution) -> th.Tensor:
+    """Exact per-state ``KL(pi_old(.|s) || pi_new(.|s))`` for every SB3 action distribution.
+
+    Takes the torch distributions (``sb3_distribution.distribution``: SB3 reuses one
+    ``Distribution`` object per policy, so keep the torch object, not the SB3 wrapper).
+    Diagonal Gaussian and gSDE (a Normal per action dimension), Categorical, MultiCategorical
+    (a list of independent Categoricals) and Bernoulli: the KL of a product distribution is the
+    sum of the factors' KLs. This is the quantity of the paper's Figure 3.
+
+    :return: ``[n_states]``.
+    """
+    if isinstance(old, list):
+        assert isinstance(new, list)
+        return th.stack([kl_divergence(o, n) for o, n in zip(old, new, strict=True)], dim=1).sum(dim=1)
+    assert not isinstance(new, list)
+    kl = kl_divergence(old, new)
+    return sum_independent_dims(kl) if kl.dim() > 1 else kl

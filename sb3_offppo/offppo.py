@@ -1,0 +1,734 @@
+"""Off-Policy PPO (Meng et al., AAAI 2023) on top of Stable-Baselines3's on-policy machinery."""
+
+import io
+import pathlib
+import warnings
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, BasePolicy, MultiInputActorCriticPolicy
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
+from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
+from stable_baselines3.common.vec_env import VecEnv
+from torch.nn import functional as F
+
+from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
+from sb3_offppo.objective import (
+    TorchDistribution,
+    clipped_surrogate,
+    distribution_kl,
+    effective_sample_size,
+    importance_weights,
+    weight_quantiles,
+)
+from sb3_offppo.vtrace import vtrace
+
+SelfOffPolicyPPO = TypeVar("SelfOffPolicyPPO", bound="OffPolicyPPO")
+
+SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
+ADVANTAGE_MODES = ("paper", "gae")
+
+
+def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
+    """Raise ``ValueError`` unless ``value`` is a number in ``[low, high]`` (``(low, high]`` if ``low_open``)."""
+    if callable(value):
+        return  # schedules are checked when evaluated by SB3
+    bracket = "(" if low_open else "["
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    ok = ok and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        raise ValueError(f"{name} must be a number in {bracket}{low}, {high}], got {value!r}")
+
+
+def _check_int(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+class OffPolicyPPO(OnPolicyAlgorithm):
+    """
+    Off-Policy Proximal Policy Optimization (Off-Policy PPO).
+
+    PPO that reuses old data: a replay memory keeps each transition with ``log mu(a|s)`` of the
+    policy that collected it; every update draws contiguous segments from it, recomputes
+    ``log pi_old`` and values with the current networks, corrects the value targets with
+    V-trace, and maximises the clipped surrogate of Eq. (12), whose bounds are PPO's scaled by
+    ``w = pi_old/mu``. Computed as ``w * PPO-clip(pi/pi_old)`` (identical, and never forms a
+    huge ``pi/mu``); with a replay of one rollout it is PPO.
+
+    Paper: Meng, Zheng, Pan, Yin, "Off-Policy Proximal Policy Optimization", AAAI 2023 (Algorithm 1, Eq. 12)
+    Code: this package; SB3's PPO (https://github.com/DLR-RM/stable-baselines3) for the shared parts.
+
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, ...)
+    :param env: The environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: The learning rate ``alpha``, it can be a function of the current
+        progress remaining (from 1 to 0)
+    :param n_steps: ``K``: steps collected per env per update (rollout length)
+    :param batch_size: ``M``: minibatch size
+    :param n_epochs: ``N``: epochs over the update's data
+    :param gamma: Discount factor ``gamma``
+    :param gae_lambda: Trace-decay ``lambda`` of V-trace (``c_t = lambda * min(c_bar, pi_old/mu)``);
+        on-policy data with ``rho_bar = c_bar = 1`` makes V-trace GAE(lambda), hence PPO's name.
+    :param clip_range: ``epsilon`` of Eq. (12), a number or a schedule of the progress remaining
+    :param clip_range_vf: Clipping of the value function around its values at the start of the
+        update, as in PPO (``None``: no clipping). Depends on the reward scaling.
+    :param normalize_advantage: Normalise the advantages per minibatch, as PPO does
+    :param ent_coef: Entropy coefficient for the loss calculation
+    :param vf_coef: Value function coefficient for the loss calculation
+    :param max_grad_norm: The maximum value for the gradient clipping
+    :param use_sde: Whether to use generalized State Dependent Exploration (gSDE)
+    :param sde_sample_freq: Sample a new noise matrix every n steps when using gSDE
+        (-1: only at the beginning of the rollout)
+    :param target_kl: Stop the update's epochs early once the approximate KL between
+        ``pi_old`` and ``pi`` exceeds ``1.5 * target_kl``, as PPO does (``None``: no limit)
+    :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
+        (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
+        ``None``: 4 rollouts.
+    :param sampling: Which data ``T_{0:K}`` an update uses: ``"uniform"`` (``n_steps / segment_length``
+        segments per env drawn uniformly from the replay: ``K = n_steps * n_envs`` samples),
+        ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn steps: ``2K``),
+        or ``"all"`` (everything stored, as GePPO does; the update grows with the replay).
+    :param segment_length: Length of the V-trace segments (``None``: ``n_steps``); must divide ``n_steps``.
+    :param rho_bar: ``rho_bar``, truncation of ``rho_t = min(rho_bar, pi_old/mu)`` (paper: 1)
+    :param c_bar: ``c_bar``, truncation of ``c_t = lambda * min(c_bar, pi_old/mu)`` (paper: 1)
+    :param weight_cap: Optional ``w_bar``: the surrogate uses ``min(w, w_bar)`` (``None``: the
+        paper's untruncated ``w``)
+    :param advantage: ``"paper"``: ``A_j = r_j + gamma * v_{j+1} - V(s_j)`` (Algorithm 1);
+        ``"gae"``: ``A_j = v_j - V(s_j)`` (GAE(lambda) on-policy)
+    :param stats_window_size: Window size for the rollout logging, specifying the number of episodes to average
+        the reported success rate, mean episode length, and mean reward over
+    :param tensorboard_log: the log location for tensorboard (if None, no logging)
+    :param policy_kwargs: additional arguments to be passed to the policy on creation
+    :param verbose: Verbosity level: 0 for no output, 1 for info messages (such as device or wrappers used), 2 for
+        debug messages
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run.
+        Setting it to auto, the code will be run on the GPU if possible.
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": ActorCriticPolicy,
+        "CnnPolicy": ActorCriticCnnPolicy,
+        "MultiInputPolicy": MultiInputActorCriticPolicy,
+    }
+    replay_buffer: BehaviourReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        n_steps: int = 2048,
+        batch_size: int = 64,
+        n_epochs: int = 10,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = 0.2,
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.0,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        target_kl: float | None = None,
+        buffer_size: int | None = None,
+        sampling: str = "uniform",
+        segment_length: int | None = None,
+        rho_bar: float = 1.0,
+        c_bar: float = 1.0,
+        weight_cap: float | None = None,
+        advantage: str = "paper",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=ent_coef,
+            vf_coef=vf_coef,
+            max_grad_norm=max_grad_norm,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            _init_setup_model=False,
+            # Spaces are checked below with a ValueError instead of SB3's assertion.
+            supported_action_spaces=None,
+        )
+        self.batch_size = batch_size
+        self.n_epochs = n_epochs
+        self.clip_range = clip_range
+        self.clip_range_vf = clip_range_vf
+        self.normalize_advantage = normalize_advantage
+        self.target_kl = target_kl
+        self.buffer_size = buffer_size
+        self.sampling = sampling
+        self.segment_length = segment_length
+        self.rho_bar = rho_bar
+        self.c_bar = c_bar
+        self.weight_cap = weight_cap
+        self.advantage = advantage
+        # Rollouts collected so far: the "time" of the replay, for the data-age diagnostic.
+        self._n_rollouts = 0
+        # Diagnostics of the last update (also logged as train/<key>).
+        self.last_update_stats: dict[str, float] = {}
+        self._validate_arguments()
+
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ validation
+    def _validate_arguments(self) -> None:
+        """Check every argument that needs no env; raise ``ValueError`` naming it and its range."""
+        _check_int("n_steps", self.n_steps, 1)
+        _check_int("batch_size", self.batch_size, 1)
+        _check_int("n_epochs", self.n_epochs, 1)
+        _check_float("learning_rate", self.learning_rate, 0.0, np.inf, low_open=True)
+        _check_float("gamma", self.gamma, 0.0, 1.0)
+        _check_float("gae_lambda", self.gae_lambda, 0.0, 1.0)
+        _check_float("clip_range", self.clip_range, 0.0, np.inf, low_open=True)
+        if self.clip_range_vf is not None:
+            _check_float("clip_range_vf", self.clip_range_vf, 0.0, np.inf, low_open=True)
+        _check_float("ent_coef", self.ent_coef, 0.0, np.inf)
+        _check_float("vf_coef", self.vf_coef, 0.0, np.inf)
+        _check_float("max_grad_norm", self.max_grad_norm, 0.0, np.inf, low_open=True)
+        if self.target_kl is not None:
+            _check_float("target_kl", self.target_kl, 0.0, np.inf, low_open=True)
+        _check_float("rho_bar", self.rho_bar, 0.0, np.inf, low_open=True)
+        _check_float("c_bar", self.c_bar, 0.0, np.inf, low_open=True)
+        if self.weight_cap is not None:
+            _check_float("weight_cap", self.weight_cap, 0.0, np.inf, low_open=True)
+        if self.sampling not in SAMPLING_MODES:
+            raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {self.sampling!r}")
+        if self.advantage not in ADVANTAGE_MODES:
+            raise ValueError(f"advantage must be one of {ADVANTAGE_MODES}, got {self.advantage!r}")
+        if self.segment_length is not None:
+            _check_int("segment_length", self.segment_length, 1)
+            if self.n_steps % self.segment_length != 0:
+                raise ValueError(
+                    f"segment_length must divide n_steps={self.n_steps} (so an update uses K = n_steps * n_envs samples), "
+                    f"got {self.segment_length}"
+                )
+        if self.normalize_advantage and self.batch_size < 2:
+            raise ValueError("batch_size must be >= 2 with normalize_advantage=True (the std of one advantage is 0)")
+        if self.buffer_size is not None:
+            _check_int("buffer_size", self.buffer_size, 1)
+
+    def _validate_env_arguments(self) -> None:
+        """Checks that need the spaces and the number of envs (run when the model is built)."""
+        supported_actions = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+        if not isinstance(self.action_space, supported_actions):
+            raise ValueError(
+                f"action space {self.action_space} is not supported; OffPolicyPPO supports "
+                f"{', '.join(s.__name__ for s in supported_actions)}"
+            )
+        supported_obs = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
+        if isinstance(self.observation_space, spaces.Dict):
+            for key, subspace in self.observation_space.spaces.items():
+                if not isinstance(subspace, supported_obs):
+                    raise ValueError(
+                        f"observation space {key!r} of the Dict ({subspace}) is not supported (nested spaces are not)"
+                    )
+        elif not isinstance(self.observation_space, supported_obs):
+            raise ValueError(f"observation space {self.observation_space} is not supported")
+        rollout = self.n_steps * self.n_envs
+        if self.normalize_advantage and rollout < 2:
+            raise ValueError(f"n_steps * n_envs must be >= 2 with normalize_advantage=True, got {rollout}")
+        if self.batch_size > rollout:
+            raise ValueError(
+                f"batch_size must be <= the samples of one update, n_steps * n_envs = {rollout}, got {self.batch_size}"
+            )
+        if self.buffer_size is not None and self.buffer_size < rollout:
+            raise ValueError(
+                f"buffer_size must be >= one rollout, n_steps * n_envs = {rollout} transitions, got {self.buffer_size}"
+            )
+
+    # ------------------------------------------------------------------ model
+    def _setup_model(self) -> None:
+        # SB3 2.9.2 OnPolicyAlgorithm._setup_model, with the replay memory instead of a RolloutBuffer.
+        self._validate_env_arguments()
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.replay_buffer = self._make_replay_buffer()
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, use_sde=self.use_sde, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self._maybe_recommend_cpu()
+        # Schedules for policy/value clipping, as in PPO._setup_model.
+        self.clip_range = FloatSchedule(self.clip_range)
+        if self.clip_range_vf is not None:
+            self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+
+    def _make_replay_buffer(self) -> BehaviourReplayBuffer:
+        capacity = self.buffer_size if self.buffer_size is not None else 4 * self.n_steps * self.n_envs
+        return BehaviourReplayBuffer(
+            capacity, self.observation_space, self.action_space, device=self.device, n_envs=self.n_envs
+        )
+
+    @property
+    def replay_segment_length(self) -> int:
+        return self.segment_length if self.segment_length is not None else self.n_steps
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """As SB3's ``set_env``; a different number of envs cannot continue the replay's columns,
+        so the replay then starts empty (with a warning)."""
+        super().set_env(env, force_reset=force_reset)
+        if self.replay_buffer.n_envs != self.n_envs:
+            warnings.warn(
+                f"the new env has {self.n_envs} envs, the replay {self.replay_buffer.n_envs} columns: "
+                "starting with an empty replay"
+            )
+            self._validate_env_arguments()
+            self.replay_buffer = self._make_replay_buffer()
+
+    # ------------------------------------------------------------------ replay persistence
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Save the replay memory (pickle), as SB3's off-policy algorithms do."""
+        save_to_pkl(path, self.replay_buffer, self.verbose)
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Load a replay saved by :meth:`save_replay_buffer`.
+
+        The file is checked before anything is replaced: a corrupted or foreign file raises
+        ``ValueError`` and leaves the current replay untouched.
+        """
+        try:
+            loaded = load_from_pkl(path, self.verbose)
+        except Exception as error:
+            raise ValueError(f"could not read a replay buffer from {path!r}: {error}") from error
+        if not isinstance(loaded, BehaviourReplayBuffer):
+            raise ValueError(f"{path!r} holds a {type(loaded).__name__}, not a BehaviourReplayBuffer saved by OffPolicyPPO")
+        self.replay_buffer.check_compatible(loaded)
+        loaded.device = self.device
+        self.replay_buffer = loaded
+
+    def _excluded_save_params(self) -> list[str]:
+        # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.
+        return [*super()._excluded_save_params(), "last_update_stats"]
+
+    # ------------------------------------------------------------------ collection
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        rollout_buffer: RolloutBuffer | BehaviourReplayBuffer,
+        n_rollout_steps: int,
+    ) -> bool:
+        """Collect ``n_rollout_steps`` steps per env with the current policy (the behaviour policy
+        ``mu`` of these steps) into the replay memory (Algorithm 1, "Collect data").
+
+        Follows SB3 2.9.2 ``OnPolicyAlgorithm.collect_rollouts``. What differs:
+        - only the actor runs (no value is needed at collection: values are recomputed at update);
+        - stored: the unclipped action, ``log mu``, terminated and truncated separately, the
+          terminal observation of truncated steps, and under VecNormalize the original
+          observations and rewards; no ``gamma * V(terminal_obs)`` is folded into rewards;
+        - the step is stored before ``callback.on_step()``, so a callback that stops training
+          leaves a replay consistent with the env;
+        - non-finite observations or rewards raise ``ValueError``.
+        """
+        if not isinstance(rollout_buffer, BehaviourReplayBuffer):
+            raise TypeError("OffPolicyPPO collects into its BehaviourReplayBuffer")
+        assert self._last_obs is not None, "No previous observation was provided"
+        # Switch to eval mode (this affects batch norm / dropout)
+        self.policy.set_training_mode(False)
+
+        vec_normalize = self.get_vec_normalize_env()
+        last_original_obs = vec_normalize.get_original_obs() if vec_normalize is not None else self._last_obs
+        # The env may have been reset or replaced since the replay's newest step: cut the stream there.
+        rollout_buffer.mark_stream_break(last_original_obs)  # type: ignore[arg-type]
+        rollout_id = self._n_rollouts
+        self._n_rollouts += 1
+
+        n_steps = 0
+        # Sample new weights for the state dependent exploration
+        if self.use_sde:
+            self.policy.reset_noise(env.num_envs)
+
+        callback.on_rollout_start()
+
+        while n_steps < n_rollout_steps:
+            if self.use_sde and self.sde_sample_freq > 0 and n_steps % self.sde_sample_freq == 0:
+                # Sample a new noise matrix
+                self.policy.reset_noise(env.num_envs)
+
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
+                distribution = self.policy.get_distribution(obs_tensor)
+                actions_tensor = distribution.get_actions()
+                log_probs = distribution.log_prob(actions_tensor)
+            actions = actions_tensor.cpu().numpy()
+
+            # Rescale and perform action
+            clipped_actions = actions
+            if isinstance(self.action_space, spaces.Box):
+                if self.policy.squash_output:
+                    clipped_actions = self.policy.unscale_action(clipped_actions)
+                else:
+                    # Clip to the bounds for the env only: the replay keeps the sampled action,
+                    # whose log-probability log mu is the one stored.
+                    clipped_actions = np.clip(actions, self.action_space.low, self.action_space.high)
+
+            new_obs, rewards, dones, infos = env.step(clipped_actions)
+            self.num_timesteps += env.num_envs
+
+            new_original_obs: Any
+            if vec_normalize is not None:
+                new_original_obs = vec_normalize.get_original_obs()
+                original_rewards = vec_normalize.get_original_reward()
+            else:
+                new_original_obs, original_rewards = new_obs, rewards
+            self._check_finite(new_original_obs, original_rewards, infos)
+
+            truncated = np.array(
+                [bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos, strict=True)],
+                dtype=bool,
+            )
+            terminated = np.asarray(dones, dtype=bool) & ~truncated
+            terminal_observations: list[Observation | None] = [None] * env.num_envs
+            for idx in np.flatnonzero(truncated):
+                terminal_obs = infos[idx].get("terminal_observation")
+                if terminal_obs is None:
+                    # No terminal observation to bootstrap from: treat as a termination.
+                    truncated[idx], terminated[idx] = False, True
+                    continue
+                if vec_normalize is not None:
+                    terminal_obs = vec_normalize.unnormalize_obs(terminal_obs)
+                terminal_observations[idx] = terminal_obs
+
+            rollout_buffer.add(
+                last_original_obs,  # type: ignore[arg-type]
+                actions,
+                original_rewards,
+                log_probs.cpu().numpy(),
+                terminated,
+                truncated,
+                terminal_observations,
+                next_obs=new_original_obs,  # type: ignore[arg-type]
+                rollout_id=rollout_id,
+            )
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+            last_original_obs = new_original_obs
+
+            # Give access to local variables
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def _check_finite(self, obs: Any, rewards: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        if not np.all(np.isfinite(rewards)):
+            bad = np.flatnonzero(~np.isfinite(rewards))
+            raise ValueError(
+                f"env returned a non-finite reward {rewards[bad]} for env index {bad.tolist()} at step "
+                f"{self.num_timesteps}; OffPolicyPPO does not train on NaN/Inf (VecCheckNan finds the source)"
+            )
+        values = obs.values() if isinstance(obs, dict) else [obs]
+        for array in values:
+            array = np.asarray(array)
+            if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
+                raise ValueError(
+                    f"env returned a non-finite observation at step {self.num_timesteps}; "
+                    "OffPolicyPPO does not train on NaN/Inf (VecCheckNan finds the source)"
+                )
+
+    # ------------------------------------------------------------------ update
+    def _sample_update_data(self) -> ReplaySegments:
+        """Draw the update's data ``T_{0:K}`` from the replay as ``[L, B]`` segments."""
+        replay = self.replay_buffer
+        if self.sampling == "all":
+            length = replay.size()
+            starts, env_indices = np.zeros(replay.n_envs, dtype=np.int64), np.arange(replay.n_envs)
+        else:
+            length = self.replay_segment_length
+            n_per_env = self.n_steps // length
+            starts, env_indices = replay.segment_starts_uniform(length, n_per_env)
+            if self.sampling == "newest_plus_uniform":
+                newest_starts, newest_envs = replay.segment_starts_newest(length, self.n_steps)
+                starts = np.concatenate([newest_starts, starts])
+                env_indices = np.concatenate([newest_envs, env_indices])
+        return replay.sample_segments(
+            starts, env_indices, length, current_rollout=self._n_rollouts - 1, env=self.get_vec_normalize_env()
+        )
+
+    @staticmethod
+    def _flatten_obs(obs: th.Tensor | TensorDict, leading: int) -> th.Tensor | TensorDict:
+        """``[L, B, *shape] -> [L * B, *shape]``."""
+        if isinstance(obs, dict):
+            return {key: value.reshape(leading, *value.shape[2:]) for key, value in obs.items()}
+        return obs.reshape(leading, *obs.shape[2:])
+
+    @staticmethod
+    def _index_obs(obs: th.Tensor | TensorDict, index: th.Tensor) -> th.Tensor | TensorDict:
+        if isinstance(obs, dict):
+            return {key: value[index] for key, value in obs.items()}
+        return obs[index]
+
+    def _prepare_actions(self, actions: th.Tensor) -> th.Tensor:
+        if isinstance(self.action_space, spaces.Discrete):
+            # Convert discrete action from float to long, as PPO.train does
+            return actions.long().flatten()
+        return actions
+
+    def train(self) -> None:
+        """Update policy and value networks on data drawn from the replay (Algorithm 1, "Update networks")."""
+        # Switch to train mode (this affects batch norm / dropout)
+        self.policy.set_training_mode(True)
+        # Update optimizer learning rate
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range: float = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
+        clip_range_vf: float | None = None
+        if self.clip_range_vf is not None:
+            clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
+
+        # Sample T_{0:K} from the replay memory R as contiguous [L, B] segments.
+        data = self._sample_update_data()
+        length, n_segments = data.rewards.shape
+        n_samples = length * n_segments
+        observations = self._flatten_obs(data.observations, n_samples)
+        actions = self._prepare_actions(data.actions.reshape(n_samples, -1))
+
+        # With the networks as they are now (pi_old, V_w) and no grad: log pi_old(a|s), V(s),
+        # V of each segment's successor and V(terminal_obs) of truncated steps. Nothing from
+        # collection time is reused but log mu.
+        with th.no_grad():
+            sb3_distribution = self.policy.get_distribution(observations)
+            old_log_prob = sb3_distribution.log_prob(actions)
+            # The torch object, not SB3's wrapper: the policy reuses the wrapper for pi_new.
+            old_distribution = sb3_distribution.distribution
+            values = self.policy.predict_values(observations).reshape(length, n_segments)
+            bootstrap_values = self.policy.predict_values(data.bootstrap_observations).flatten()
+            next_values = th.empty_like(values)
+            next_values[:-1] = values[1:]
+            next_values[-1] = bootstrap_values
+            t_index, b_index = data.truncated_index
+            if len(t_index) > 0:
+                terminal_values = self.policy.predict_values(data.terminal_observations).flatten()
+                next_values[th.as_tensor(t_index), th.as_tensor(b_index)] = terminal_values
+
+            behaviour_log_prob = data.behaviour_log_probs.reshape(n_samples)
+            log_rhos = (old_log_prob - behaviour_log_prob).reshape(length, n_segments)
+            # V-trace targets v_j and the advantage (Algorithm 1).
+            targets = vtrace(
+                log_rhos,
+                data.rewards,
+                values,
+                next_values,
+                data.terminated,
+                data.truncated,
+                gamma=self.gamma,
+                lambda_=self.gae_lambda,
+                rho_bar=self.rho_bar,
+                c_bar=self.c_bar,
+            )
+            returns = targets.vs.reshape(n_samples)
+            advantage = targets.paper_advantages if self.advantage == "paper" else targets.gae_advantages
+            advantages = advantage.reshape(n_samples)
+            old_values = values.reshape(n_samples)
+            # w = pi_old/mu, once per update and detached (Eq. 12 = w * PPO-clip).
+            weights = importance_weights(old_log_prob, behaviour_log_prob, self.weight_cap)
+
+        # Per-minibatch statistics stay tensors until the end: no host sync per gradient step.
+        entropy_losses, pg_losses, value_losses, clip_fractions, approx_kls = [], [], [], [], []
+        continue_training = True
+        loss = th.zeros(())
+        for epoch in range(self.n_epochs):
+            # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M.
+            permutation = th.randperm(n_samples, device=self.device)
+            for start in range(0, n_samples, self.batch_size):
+                index = permutation[start : start + self.batch_size]
+                batch_old_log_prob = old_log_prob[index]
+                values_pred, log_prob, entropy = self.policy.evaluate_actions(
+                    self._index_obs(observations, index),  # type: ignore[arg-type]
+                    actions[index],
+                )
+                values_pred = values_pred.flatten()
+                batch_advantages = advantages[index]
+                # Normalization does not make sense if mini batchsize == 1, see SB3 issue #325
+                if self.normalize_advantage and len(batch_advantages) > 1:
+                    batch_advantages = (batch_advantages - batch_advantages.mean()) / (batch_advantages.std() + 1e-8)
+
+                # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
+                surrogate = clipped_surrogate(log_prob, batch_old_log_prob, batch_advantages, weights[index], clip_range)
+                policy_loss = -surrogate.mean()
+
+                if clip_range_vf is None:
+                    values_clipped = values_pred
+                else:
+                    # Clip the difference to the values at the start of the update, as PPO does.
+                    values_clipped = old_values[index] + th.clamp(
+                        values_pred - old_values[index], -clip_range_vf, clip_range_vf
+                    )
+                # Regress V_w(s) on the V-trace targets (MSE).
+                value_loss = F.mse_loss(returns[index], values_clipped)
+
+                # Entropy loss favours exploration; approximate it when no analytical form exists.
+                entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
+
+                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+
+                with th.no_grad():
+                    log_ratio = log_prob - batch_old_log_prob
+                    # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), for target_kl.
+                    approx_kl = th.mean((th.exp(log_ratio) - 1) - log_ratio)
+                    pg_losses.append(policy_loss.detach())
+                    value_losses.append(value_loss.detach())
+                    entropy_losses.append(entropy_loss.detach())
+                    clip_fractions.append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()))
+                    approx_kls.append(approx_kl)
+
+                if self.target_kl is not None and approx_kl.item() > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl.item():.2f}")
+                    break
+
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+
+            self._n_updates += 1
+            if not continue_training:
+                break
+
+        self._log_update(
+            observations=observations,
+            old_distribution=old_distribution,
+            weights=weights,
+            log_rhos=log_rhos,
+            ages=data.ages,
+            losses={
+                "entropy_loss": entropy_losses,
+                "policy_gradient_loss": pg_losses,
+                "value_loss": value_losses,
+                "approx_kl": approx_kls,
+                "clip_fraction": clip_fractions,
+            },
+            loss=loss,
+            explained_var=float(explained_variance(old_values.cpu().numpy(), returns.cpu().numpy())),
+            clip_range=clip_range,
+            clip_range_vf=clip_range_vf,
+            n_samples=n_samples,
+        )
+
+    def _log_update(
+        self,
+        observations: th.Tensor | TensorDict,
+        old_distribution: TorchDistribution,
+        weights: th.Tensor,
+        log_rhos: th.Tensor,
+        ages: th.Tensor,
+        losses: dict[str, list[th.Tensor]],
+        loss: th.Tensor,
+        explained_var: float,
+        clip_range: float,
+        clip_range_vf: float | None,
+        n_samples: int,
+    ) -> None:
+        """Log PPO's ``train/*`` keys with PPO's meaning, plus how off-policy the update was."""
+        with th.no_grad():
+            # Exact KL(pi_old || pi_new) on the update's states, after the update (paper Figure 3).
+            new_distribution = self.policy.get_distribution(observations)
+            kl_old_new = distribution_kl(old_distribution, new_distribution.distribution).mean()
+            quantiles = weight_quantiles(weights)
+            stats_tensors = {
+                # PPO logs the mean over the minibatches of the last epoch for approx_kl; here the
+                # mean over all minibatches of the update, like the other losses.
+                **{key: th.stack(values).mean() for key, values in losses.items() if values},
+                "kl_pi_old_pi_new": kl_old_new,
+                "ess": effective_sample_size(weights),
+                "weight_q05": quantiles[0],
+                "weight_q50": quantiles[1],
+                "weight_q95": quantiles[2],
+                "weight_max": weights.max(),
+                "data_age": ages.mean(),
+                # Fraction of steps whose rho_t was truncated: pi_old/mu > rho_bar.
+                "rho_clip_fraction": (log_rhos > np.log(self.rho_bar)).float().mean(),
+            }
+        stats = {key: float(value) for key, value in stats_tensors.items()}
+        stats["explained_variance"] = explained_var
+        stats["n_samples"] = float(n_samples)
+        self.last_update_stats = stats
+        for key, value in stats.items():
+            self.logger.record(f"train/{key}", value)
+        self.logger.record("train/loss", loss.item())
+        if hasattr(self.policy, "log_std"):
+            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def learn(
+        self: SelfOffPolicyPPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "OffPolicyPPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfOffPolicyPPO:
+        # SB3 2.9.2 OnPolicyAlgorithm.learn; the only difference is that the replay memory is
+        # passed to collect_rollouts (there is no RolloutBuffer).
+        iteration = 0
+
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps,
+            callback,
+            reset_num_timesteps,
+            tb_log_name,
+            progress_bar,
+        )
+
+        callback.on_training_start(locals(), globals())
+
+        assert self.env is not None
+
+        while self.num_timesteps < total_timesteps:
+            continue_training = self.collect_rollouts(self.env, callback, self.replay_buffer, n_rollout_steps=self.n_steps)
+
+            if not continue_training:
+                break
+
+            iteration += 1
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+
+            # Display training infos
+            if log_interval is not None and iteration % log_interval == 0:
+                assert self.ep_info_buffer is not None
+                self.dump_logs(iteration)
+
+            self.train()
+
+        callback.on_training_end()
+
+        return self
