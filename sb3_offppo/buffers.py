@@ -250,7 +250,11 @@ class BehaviourReplayBuffer:
         size = self.size()
         if not 1 <= length <= size:
             raise ValueError(f"segment length must be in [1, {size}] (stored steps per env), got {length}")
-        starts = np.random.randint(0, size - length + 1, size=(self.n_envs, n_per_env))
+        if size == length:
+            # One possible start: draw nothing, so the RNG stream matches PPO's (one-rollout replay).
+            starts = np.zeros((self.n_envs, n_per_env), dtype=np.int64)
+        else:
+            starts = np.random.randint(0, size - length + 1, size=(self.n_envs, n_per_env))
         env_indices = np.repeat(np.arange(self.n_envs), n_per_env).reshape(self.n_envs, n_per_env)
         return starts.reshape(-1), env_indices.reshape(-1)
 

@@ -27,7 +27,7 @@ from sb3_offppo.objective import (
     importance_weights,
     weight_quantiles,
 )
-from sb3_offppo.vtrace import vtrace
+from sb3_offppo.vtrace import successor_values, vtrace
 
 SelfOffPolicyPPO = TypeVar("SelfOffPolicyPPO", bound="OffPolicyPPO")
 
@@ -526,13 +526,11 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             old_distribution = sb3_distribution.distribution
             values = self.policy.predict_values(observations).reshape(length, n_segments)
             bootstrap_values = self.policy.predict_values(data.bootstrap_observations).flatten()
-            next_values = th.empty_like(values)
-            next_values[:-1] = values[1:]
-            next_values[-1] = bootstrap_values
-            t_index, b_index = data.truncated_index
-            if len(t_index) > 0:
-                terminal_values = self.policy.predict_values(data.terminal_observations).flatten()
-                next_values[th.as_tensor(t_index), th.as_tensor(b_index)] = terminal_values
+            t_index, b_index = (th.as_tensor(index, device=self.device) for index in data.truncated_index)
+            terminal_values = (
+                self.policy.predict_values(data.terminal_observations).flatten() if len(t_index) > 0 else values.new_zeros(0)
+            )
+            next_values = successor_values(values, bootstrap_values, terminal_values, (t_index, b_index))
 
             behaviour_log_prob = data.behaviour_log_probs.reshape(n_samples)
             log_rhos = (old_log_prob - behaviour_log_prob).reshape(length, n_segments)
@@ -561,8 +559,9 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         continue_training = True
         loss = th.zeros(())
         for epoch in range(self.n_epochs):
-            # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M.
-            permutation = th.randperm(n_samples, device=self.device)
+            # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
+            # SB3's RolloutBuffer.get, so a one-rollout replay reproduces PPO's minibatches.
+            permutation = th.as_tensor(np.random.permutation(n_samples), device=self.device)
             for start in range(0, n_samples, self.batch_size):
                 index = permutation[start : start + self.batch_size]
                 batch_old_log_prob = old_log_prob[index]

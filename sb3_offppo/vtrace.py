@@ -45,6 +45,32 @@ class VTraceReturns(NamedTuple):
     cs: th.Tensor
 
 
+def successor_values(
+    values: th.Tensor,
+    bootstrap_values: th.Tensor,
+    terminal_values: th.Tensor,
+    truncated_index: tuple[th.Tensor, th.Tensor],
+) -> th.Tensor:
+    """``next_values`` for :func:`vtrace`: the value of each step's true successor.
+
+    :param values: ``[T, B]`` ``V(s_t)``.
+    :param bootstrap_values: ``[B]`` value of the observation after each segment's last step.
+    :param terminal_values: ``[n_truncated]`` ``V(terminal_obs)`` of the truncated steps.
+    :param truncated_index: ``(t, b)`` indices of the truncated steps, each ``[n_truncated]``.
+    :return: ``[T, B]``: ``V(s_{t+1})`` inside a segment, ``bootstrap_values`` at ``t = T - 1``,
+        ``V(terminal_obs)`` where the step was truncated (terminated steps keep a value that
+        :func:`vtrace` discounts to zero).
+    """
+    if bootstrap_values.shape != values.shape[1:]:
+        raise ValueError(f"bootstrap_values must be [B] = {tuple(values.shape[1:])}, got {tuple(bootstrap_values.shape)}")
+    next_values = th.empty_like(values)
+    next_values[:-1] = values[1:]
+    next_values[-1] = bootstrap_values
+    if terminal_values.numel() > 0:
+        next_values[truncated_index] = terminal_values
+    return next_values
+
+
 def vtrace(
     log_rhos: th.Tensor,
     rewards: th.Tensor,
