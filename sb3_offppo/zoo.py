@@ -1,0 +1,165 @@
+"""
+RL Zoo (rl-zoo3) integration: ``--algo offppo`` and this package's hyperparameter files.
+
+The zoo is not forked. :func:`register` adds OffPolicyPPO to the zoo's registries, which the
+zoo reads at run time (``ALGOS`` for argparse's ``--algo`` choices and model classes,
+``HYPERPARAMS_SAMPLER``/``HYPERPARAMS_CONVERTER`` for ``-optimize`` and ``--trial-id``), and
+makes the zoo's ``train()`` build :class:`ExperimentManager` below, a subclass of the zoo's that
+changes two things:
+
+- the default hyperparameter file: ``hyperparams/<algo>.yml`` shipped with this package
+  (``offppo.yml`` and the baselines ``ppo.yml``, ``sac.yml``, ``td3.yml``) when it has an entry
+  for the env (or a ``default``/``atari`` entry that the zoo would use), else the zoo's own
+  file. ``-conf`` still names any other file.
+- the key ``replay_rollouts`` (OffPolicyPPO only) sizes the replay in rollouts:
+  ``buffer_size = replay_rollouts * n_steps * n_envs``. Stored Optuna trials use it (see
+  :mod:`sb3_offppo.zoo_sampler`), and it reads better than a transition count in a YAML entry.
+
+:func:`train_main` and :func:`enjoy_main` are the zoo's ``train``/``enjoy`` after
+:func:`register`, with ``--algo offppo`` as the default algorithm. They back the repository's
+``train.py``/``enjoy.py``, the console scripts ``offppo-train``/``offppo-enjoy`` and
+``python -m sb3_offppo.train``/``python -m sb3_offppo.enjoy``.
+"""
+
+import inspect
+import io
+import pathlib
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+try:
+    import rl_zoo3.enjoy
+    import rl_zoo3.train
+    from rl_zoo3.exp_manager import ExperimentManager as ZooExperimentManager
+    from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
+    from rl_zoo3.utils import ALGOS
+except ImportError as e:  # pragma: no cover - depends on the installed extras
+    raise ImportError("The RL Zoo integration needs rl-zoo3 and its extras: pip install 'sb3-offppo[zoo]'") from e
+
+from sb3_offppo import OffPolicyPPO
+from sb3_offppo.zoo_sampler import convert_offppo_params, replay_buffer_size, sample_offppo_params
+
+ALGO_NAME = "offppo"
+#: This package's hyperparameter files (a link to the repository's top-level ``hyperparams/``).
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+
+
+def hyperparams_file(algo: str, env_id: str, is_atari: bool = False) -> Path | None:
+    """
+    This package's hyperparameter file for ``algo`` if it covers ``env_id``, else ``None``.
+
+    A file covers an env when the zoo would find an entry in it: the env id itself, ``atari``
+    for an Atari env, or ``default``.
+
+    :param algo: zoo algorithm name (``offppo``, ``ppo``, ...)
+    :param env_id: Gymnasium env id
+    :param is_atari: whether the env is an Atari game
+    :return: path of the YAML file, or ``None`` to let the zoo use its own file
+    """
+    path = HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.is_file():
+        return None
+    with open(path) as f:
+        entries = yaml.safe_load(f) or {}
+    if env_id in entries or (is_atari and "atari" in entries) or "default" in entries:
+        return path
+    return None
+
+
+class ZooOffPolicyPPO(OffPolicyPPO):
+    """
+    OffPolicyPPO as the zoo calls it, the class registered as ``ALGOS["offppo"]``.
+
+    The zoo's ``-i`` reloads a replay with ``load_replay_buffer(path, truncate_last_traj=...)``,
+    the signature of SB3's ``OffPolicyAlgorithm``; the flag concerns HER's episodes only.
+    Saved models are plain OffPolicyPPO files: either class loads them.
+    """
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """
+        Load a replay saved by ``save_replay_buffer``.
+
+        :param path: file or stream written by ``save_replay_buffer``
+        :param truncate_last_traj: ignored (only HER's replay truncates its last episode)
+        """
+        super().load_replay_buffer(path)
+
+
+class ExperimentManager(ZooExperimentManager):
+    """
+    The zoo's experiment manager, with this package's hyperparameter files as default and the
+    ``replay_rollouts`` key. Arguments are the zoo's (see ``rl_zoo3.exp_manager``).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if not kwargs.get("config"):
+            ours = hyperparams_file(self.algo, self.env_name.gym_id, self._is_atari)
+            if ours is not None:
+                self.config = str(ours)
+
+    def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[dict[str, Any], Any, Any, Any]:
+        hyperparams, env_wrapper, callbacks, vec_env_wrapper = super()._preprocess_hyperparams(hyperparams)
+        # self.n_envs is known from here on; OffPolicyPPO counts buffer_size over all envs
+        if self.algo == ALGO_NAME and "replay_rollouts" in hyperparams:
+            n_steps = hyperparams.get("n_steps", _default_n_steps())
+            hyperparams["buffer_size"] = replay_buffer_size(hyperparams.pop("replay_rollouts"), n_steps, self.n_envs)
+        return hyperparams, env_wrapper, callbacks, vec_env_wrapper
+
+
+def _default_n_steps() -> int:
+    """OffPolicyPPO's default ``n_steps``, read from its signature."""
+    return int(inspect.signature(OffPolicyPPO.__init__).parameters["n_steps"].default)
+
+
+def register() -> None:
+    """
+    Make ``offppo`` an algorithm of the RL Zoo (idempotent).
+
+    After this call the zoo's own ``rl_zoo3.train.train()``/``rl_zoo3.enjoy.enjoy()`` accept
+    ``--algo offppo``, ``-optimize`` samples OffPolicyPPO's knobs, and training reads this
+    package's hyperparameter files by default.
+    """
+    ALGOS[ALGO_NAME] = ZooOffPolicyPPO
+    HYPERPARAMS_SAMPLER[ALGO_NAME] = sample_offppo_params
+    HYPERPARAMS_CONVERTER[ALGO_NAME] = convert_offppo_params
+    # The zoo's train() looks the class up in its module namespace when it runs
+    rl_zoo3.train.ExperimentManager = ExperimentManager  # type: ignore[misc]
+
+
+def _run_with_default_algo(main: Any, argv: Sequence[str] | None) -> None:
+    """
+    Run a zoo ``main()`` that parses ``sys.argv``, with ``--algo offppo`` first in the line.
+
+    argparse keeps the last value of an option, so an ``--algo`` the user gives wins.
+    """
+    register()
+    user_args = list(sys.argv[1:] if argv is None else argv)
+    saved_argv = sys.argv
+    sys.argv = [saved_argv[0], "--algo", ALGO_NAME, *user_args]
+    try:
+        main()
+    finally:
+        sys.argv = saved_argv
+
+
+def train_main(argv: Sequence[str] | None = None) -> None:
+    """
+    ``rl_zoo3.train`` with OffPolicyPPO registered (console script ``offppo-train``).
+
+    :param argv: command-line arguments without the program name; ``None``: ``sys.argv[1:]``
+    """
+    _run_with_default_algo(rl_zoo3.train.train, argv)
+
+
+def enjoy_main(argv: Sequence[str] | None = None) -> None:
+    """
+    ``rl_zoo3.enjoy`` with OffPolicyPPO registered (console script ``offppo-enjoy``).
+
+    :param argv: command-line arguments without the program name; ``None``: ``sys.argv[1:]``
+    """
+    _run_with_default_algo(rl_zoo3.enjoy.enjoy, argv)
