@@ -2,7 +2,6 @@
 
 import io
 import pathlib
-import warnings
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -290,18 +289,6 @@ class OffPolicyPPO(OnPolicyAlgorithm):
     @property
     def replay_segment_length(self) -> int:
         return self.segment_length if self.segment_length is not None else self.n_steps
-
-    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        """As SB3's ``set_env``; a different number of envs cannot continue the replay's columns,
-        so the replay then starts empty (with a warning)."""
-        super().set_env(env, force_reset=force_reset)
-        if self.replay_buffer.n_envs != self.n_envs:
-            warnings.warn(
-                f"the new env has {self.n_envs} envs, the replay {self.replay_buffer.n_envs} columns: "
-                "starting with an empty replay"
-            )
-            self._validate_env_arguments()
-            self.replay_buffer = self._make_replay_buffer()
 
     # ------------------------------------------------------------------ replay persistence
     def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:

@@ -1,0 +1,163 @@
+"""The behaviour-aware replay: FIFO wrap-around, segments, truncation data, VecNormalize, Dict observations."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_offppo.buffers import BehaviourReplayBuffer
+
+OBS = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+ACT = spaces.Box(-1, 1, (1,), np.float32)
+
+
+def fill(buffer: BehaviourReplayBuffer, n: int, start: int = 0, truncate_at: tuple[int, ...] = ()) -> None:
+    """Write steps whose observation encodes (time, env): obs = [t, env]; reward = 10 t + env."""
+    n_envs = buffer.n_envs
+    for t in range(start, start + n):
+        obs = np.array([[t, e] for e in range(n_envs)], dtype=np.float32)
+        next_obs = np.array([[t + 1, e] for e in range(n_envs)], dtype=np.float32)
+        truncated = np.array([t in truncate_at] * n_envs)
+        terminal = [np.array([t + 0.5, e], dtype=np.float32) if truncated[e] else None for e in range(n_envs)]
+        buffer.add(
+            obs,
+            np.full((n_envs, 1), t, dtype=np.float32),
+            10.0 * t + np.arange(n_envs),
+            np.full(n_envs, -t, dtype=np.float32),
+            np.zeros(n_envs, bool),
+            truncated,
+            terminal,
+            next_obs,
+            rollout_id=t // 4,
+        )
+
+
+def test_fifo_wraps_around_and_keeps_time_order() -> None:
+    buffer = BehaviourReplayBuffer(6 * 2, OBS, ACT, n_envs=2)
+    assert buffer.capacity == 6
+    fill(buffer, 10)  # steps 0..9; the replay keeps 4..9
+    assert buffer.full and buffer.size() == 6
+    segments = buffer.sample_segments(np.array([0, 0]), np.array([0, 1]), length=6, current_rollout=2)
+    times = segments.observations[..., 0].numpy()
+    np.testing.assert_array_equal(times, np.tile(np.arange(4, 10)[:, None], (1, 2)))
+    np.testing.assert_array_equal(segments.observations[..., 1].numpy()[0], [0, 1])
+    np.testing.assert_array_equal(segments.rewards.numpy()[:, 1], 10.0 * np.arange(4, 10) + 1)
+    np.testing.assert_array_equal(segments.behaviour_log_probs.numpy()[:, 0], -np.arange(4, 10))
+    # The successor of the newest step is the env's current observation.
+    np.testing.assert_array_equal(segments.bootstrap_observations.numpy(), [[10, 0], [10, 1]])
+    np.testing.assert_array_equal(segments.ages.numpy()[:, 0], 2 - np.arange(4, 10) // 4)
+
+
+def test_segments_never_cross_the_write_head_or_columns() -> None:
+    buffer = BehaviourReplayBuffer(8 * 3, OBS, ACT, n_envs=3)
+    fill(buffer, 13)  # wrapped: oldest stored time is 5
+    np.random.seed(0)
+    for _ in range(50):
+        starts, envs = buffer.segment_starts_uniform(length=3, n_per_env=4)
+        seg = buffer.sample_segments(starts, envs, length=3, current_rollout=3)
+        times = seg.observations[..., 0].numpy()
+        columns = seg.observations[..., 1].numpy()
+        # Consecutive times inside every segment (no jump across the head), one column per segment.
+        np.testing.assert_array_equal(np.diff(times, axis=0), 1.0)
+        assert (columns == columns[0]).all()
+        np.testing.assert_array_equal(seg.bootstrap_observations.numpy()[:, 0], times[-1] + 1)
+        assert times.min() >= 5 and times.max() <= 12
+    # Every column gets the same number of segments.
+    np.testing.assert_array_equal(np.bincount(envs), [4, 4, 4])
+    with pytest.raises(ValueError, match="segments must lie within"):
+        buffer.sample_segments(np.array([6]), np.array([0]), length=3, current_rollout=3)
+
+
+def test_newest_segments_tile_the_last_rollout() -> None:
+    buffer = BehaviourReplayBuffer(10, OBS, ACT, n_envs=1)
+    fill(buffer, 14)
+    starts, envs = buffer.segment_starts_newest(length=2, n_steps=4)
+    seg = buffer.sample_segments(starts, envs, length=2, current_rollout=3)
+    np.testing.assert_array_equal(np.sort(seg.observations[..., 0].numpy().ravel()), [10, 11, 12, 13])
+
+
+def test_truncation_keeps_terminal_observation_until_overwritten() -> None:
+    buffer = BehaviourReplayBuffer(5, OBS, ACT, n_envs=1)
+    fill(buffer, 5, truncate_at=(2,))
+    seg = buffer.sample_segments(np.array([0]), np.array([0]), length=5, current_rollout=1)
+    np.testing.assert_array_equal(seg.truncated.numpy()[:, 0], [0, 0, 1, 0, 0])
+    assert seg.truncated_index[0].tolist() == [2]
+    np.testing.assert_array_equal(seg.terminal_observations.numpy(), [[2.5, 0]])
+    fill(buffer, 3, start=5)  # overwrites times 0..2
+    assert buffer.terminal_observations == {}
+    seg = buffer.sample_segments(np.array([0]), np.array([0]), length=5, current_rollout=1)
+    assert seg.truncated.sum() == 0 and seg.terminal_observations.shape == (0, 2)
+
+
+def test_stream_break_cuts_the_newest_step() -> None:
+    buffer = BehaviourReplayBuffer(8, OBS, ACT, n_envs=2)
+    fill(buffer, 3)
+    # Column 0 continues from the stored successor, column 1 was reset elsewhere.
+    assert buffer.mark_stream_break(np.array([[3, 0], [99, 99]], dtype=np.float32)) == 1
+    assert not buffer.truncated[2, 0] and buffer.truncated[2, 1]
+    np.testing.assert_array_equal(buffer.terminal_observations[(2, 1)], [3, 1])
+    assert buffer.mark_stream_break(np.array([[3, 0], [99, 99]], dtype=np.float32)) == 0
+
+
+def test_vecnormalize_stores_raw_and_normalises_at_sampling_time() -> None:
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), gamma=0.9)
+    venv.seed(0)
+    buffer = BehaviourReplayBuffer(50, venv.observation_space, venv.action_space, n_envs=1)
+    venv.reset()
+    raw_obs = venv.get_original_obs()
+    for _ in range(40):
+        action = np.array([[0.5]], dtype=np.float32)
+        venv.step(action)
+        buffer.add(
+            raw_obs,
+            action,
+            venv.get_original_reward(),
+            np.zeros(1),
+            np.zeros(1, bool),
+            np.zeros(1, bool),
+            [None],
+            venv.get_original_obs(),
+            0,
+        )
+        raw_obs = venv.get_original_obs()
+    stored_obs = buffer.observations[:40, 0].copy()
+    stored_rewards = buffer.rewards[:40, 0].copy()
+    # Stored are the env's own numbers: Pendulum's cos/sin lie in [-1, 1], rewards in [-16.3, 0].
+    assert np.abs(stored_obs[:, :2]).max() <= 1.0 + 1e-6 and (stored_rewards <= 0).all()
+    seg = buffer.sample_segments(np.array([0]), np.array([0]), length=40, current_rollout=0, env=venv)
+    np.testing.assert_allclose(seg.observations.numpy()[:, 0], venv.normalize_obs(stored_obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(seg.rewards.numpy()[:, 0], venv.normalize_reward(stored_rewards), rtol=1e-5)
+    # New statistics change what sampling returns, not what is stored.
+    venv.obs_rms.mean += 1.0
+    later = buffer.sample_segments(np.array([0]), np.array([0]), length=40, current_rollout=0, env=venv)
+    np.testing.assert_array_equal(buffer.observations[:40, 0], stored_obs)
+    assert not np.allclose(later.observations.numpy(), seg.observations.numpy())
+
+
+def test_dict_observations() -> None:
+    obs_space = spaces.Dict({"image": spaces.Box(0, 255, (3, 4, 4), np.uint8), "vec": spaces.Box(-1, 1, (2,))})
+    buffer = BehaviourReplayBuffer(12, obs_space, spaces.Discrete(3), n_envs=2)
+    for t in range(8):
+        obs = {"image": np.full((2, 3, 4, 4), t, np.uint8), "vec": np.full((2, 2), t / 10, np.float32)}
+        nxt = {"image": np.full((2, 3, 4, 4), t + 1, np.uint8), "vec": np.full((2, 2), (t + 1) / 10, np.float32)}
+        truncated = np.array([t == 3, False])
+        terminal = [{"image": np.full((3, 4, 4), 200, np.uint8), "vec": np.zeros(2, np.float32)} if t == 3 else None, None]
+        buffer.add(obs, np.array([t % 3, 1]), np.ones(2), np.zeros(2), np.zeros(2, bool), truncated, terminal, nxt, 0)
+    assert buffer.observations["image"].dtype == np.uint8
+    seg = buffer.sample_segments(np.array([0, 0]), np.array([0, 1]), length=6, current_rollout=0)
+    assert seg.observations["image"].shape == (6, 2, 3, 4, 4)
+    np.testing.assert_array_equal(seg.observations["image"][:, 0, 0, 0, 0].numpy(), np.arange(2, 8))
+    np.testing.assert_array_equal(seg.bootstrap_observations["image"][:, 0, 0, 0].numpy(), [8, 8])
+    assert seg.terminal_observations["image"].shape == (1, 3, 4, 4)
+    assert int(seg.terminal_observations["image"][0, 0, 0, 0]) == 200
+    np.testing.assert_array_equal(seg.actions[:, 0, 0].numpy(), np.arange(2, 8) % 3)
+
+
+def test_bad_sizes() -> None:
+    with pytest.raises(ValueError, match="buffer_size"):
+        BehaviourReplayBuffer(1, OBS, ACT, n_envs=2)
+    buffer = BehaviourReplayBuffer(4, OBS, ACT, n_envs=1)
+    fill(buffer, 2)
+    with pytest.raises(ValueError, match="segment length"):
+        buffer.segment_starts_uniform(length=3, n_per_env=1)

@@ -1,0 +1,331 @@
+"""SB3's per-algorithm test patterns for OffPolicyPPO: spaces, envs, callbacks, persistence, bad input."""
+
+import pathlib
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CheckpointCallback,
+    EvalCallback,
+    StopTrainingOnMaxEpisodes,
+)
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.envs import (
+    FakeImageEnv,
+    IdentityEnv,
+    IdentityEnvBox,
+    IdentityEnvMultiBinary,
+    IdentityEnvMultiDiscrete,
+    SimpleMultiObsEnv,
+)
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+from sb3_offppo import OffPolicyPPO
+
+SMALL = dict(n_steps=32, batch_size=16, n_epochs=2, seed=0)
+PPO_TRAIN_KEYS = {
+    "train/entropy_loss",
+    "train/policy_gradient_loss",
+    "train/value_loss",
+    "train/approx_kl",
+    "train/clip_fraction",
+    "train/loss",
+    "train/explained_variance",
+    "train/n_updates",
+    "train/clip_range",
+}
+OFF_POLICY_KEYS = {
+    "train/kl_pi_old_pi_new",
+    "train/ess",
+    "train/weight_q05",
+    "train/weight_q50",
+    "train/weight_q95",
+    "train/weight_max",
+    "train/data_age",
+    "train/rho_clip_fraction",
+}
+
+
+@pytest.mark.parametrize(
+    "env",
+    [
+        IdentityEnv(4),
+        IdentityEnvBox(),
+        IdentityEnvMultiDiscrete(3),
+        IdentityEnvMultiBinary(3),
+    ],
+    ids=["discrete", "box", "multidiscrete", "multibinary"],
+)
+def test_every_action_space_trains_off_policy(env: gym.Env) -> None:
+    model = OffPolicyPPO("MlpPolicy", env, buffer_size=96, **SMALL).learn(160)
+    stats = model.last_update_stats
+    # By the last update the replay holds older rollouts: data age > 0, weights differ from 1.
+    assert stats["data_age"] > 0
+    assert stats["weight_max"] > 1.0 and 0 < stats["ess"] < 1.0
+    assert stats["kl_pi_old_pi_new"] > 0
+    assert set(model.logger.name_to_value) >= PPO_TRAIN_KEYS | OFF_POLICY_KEYS
+
+
+def test_image_and_dict_observations() -> None:
+    image_env = FakeImageEnv(screen_height=36, screen_width=36, n_channels=1)
+    OffPolicyPPO("CnnPolicy", image_env, policy_kwargs=dict(features_extractor_kwargs=dict(features_dim=16)), **SMALL).learn(
+        64
+    )
+    dict_env = SimpleMultiObsEnv(random_start=True)
+    model = OffPolicyPPO("MultiInputPolicy", dict_env, **SMALL).learn(96)
+    assert isinstance(model.replay_buffer.observations, dict)
+    assert model.replay_buffer.observations["img"].dtype == np.uint8
+
+
+@pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
+def test_several_envs(vec_env_cls: type) -> None:
+    env = make_vec_env("CartPole-v1", n_envs=2, seed=0, vec_env_cls=vec_env_cls)
+    model = OffPolicyPPO("MlpPolicy", env, **SMALL).learn(3 * 2 * 32)
+    assert model.num_timesteps == 192
+    assert model.replay_buffer.size() == 96 and model.replay_buffer.n_envs == 2
+    env.close()
+
+
+def test_vecnormalize_replay_holds_original_data() -> None:
+    env = VecNormalize(make_vec_env("Pendulum-v1", n_envs=2, seed=1), gamma=0.99)
+    model = OffPolicyPPO("MlpPolicy", env, gamma=0.99, **SMALL).learn(128)
+    stored = model.replay_buffer.observations
+    # Original Pendulum observations: cos, sin in [-1, 1]; normalised ones would leave that range.
+    assert np.abs(stored[..., :2]).max() <= 1.0 + 1e-6
+    assert (model.replay_buffer.rewards <= 0).all()
+    assert np.isfinite(model.last_update_stats["value_loss"])
+
+
+class CountingCallback(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.steps = self.rollout_starts = self.rollout_ends = self.training_starts = self.training_ends = 0
+
+    def _on_training_start(self) -> None:
+        self.training_starts += 1
+
+    def _on_rollout_start(self) -> None:
+        self.rollout_starts += 1
+
+    def _on_step(self) -> bool:
+        self.steps += 1
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.rollout_ends += 1
+
+    def _on_training_end(self) -> None:
+        self.training_ends += 1
+
+
+def test_callback_counts_and_sb3_callbacks(tmp_path: pathlib.Path) -> None:
+    env = make_vec_env("CartPole-v1", n_envs=2, seed=0)
+    counter = CountingCallback()
+    eval_cb = EvalCallback(
+        make_vec_env("CartPole-v1", n_envs=1, seed=1), eval_freq=32, n_eval_episodes=2, log_path=str(tmp_path)
+    )
+    checkpoint = CheckpointCallback(save_freq=64, save_path=str(tmp_path / "ckpt"))
+    model = OffPolicyPPO("MlpPolicy", env, **SMALL)
+    model.learn(4 * 64, callback=[counter, eval_cb, checkpoint], progress_bar=True)
+    assert counter.steps == 4 * 32  # on_step once per vectorised step
+    assert counter.rollout_starts == counter.rollout_ends == 4
+    assert counter.training_starts == counter.training_ends == 1
+    assert (tmp_path / "evaluations.npz").exists()
+    assert len(list((tmp_path / "ckpt").glob("*.zip"))) == 2
+
+
+def test_stop_training_callback_leaves_a_consistent_replay() -> None:
+    env = make_vec_env("CartPole-v1", n_envs=1, seed=0)
+    stop = StopTrainingOnMaxEpisodes(max_episodes=2)
+    model = OffPolicyPPO("MlpPolicy", env, **SMALL).learn(10_000, callback=stop)
+    assert model.num_timesteps < 10_000
+    # Every env step taken was stored (the stop came after storing).
+    assert model.replay_buffer.size() == min(model.num_timesteps, model.replay_buffer.capacity)
+    model.learn(64, reset_num_timesteps=False)
+
+
+def test_tensorboard_and_reset_num_timesteps(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "CartPole-v1", tensorboard_log=str(tmp_path), **SMALL)
+    model.learn(64, tb_log_name="run")
+    model.learn(64, tb_log_name="run", reset_num_timesteps=False)
+    assert model.num_timesteps == 128
+    assert list(tmp_path.glob("run_1/events.out.tfevents.*"))
+
+
+def test_new_learn_call_cuts_the_replay_stream() -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=128, **SMALL).learn(64)
+    newest = (model.replay_buffer.pos - 1) % model.replay_buffer.capacity
+    assert not model.replay_buffer.truncated[newest, 0]
+    model.learn(32)  # reset_num_timesteps=True resets the env: the stored stream ends there
+    assert model.replay_buffer.truncated[newest, 0]
+    assert (newest, 0) in model.replay_buffer.terminal_observations
+
+
+def test_save_load_parity(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", sampling="newest_plus_uniform", weight_cap=5.0, **SMALL).learn(96)
+    obs = np.stack([model.observation_space.sample() for _ in range(20)])
+    expected, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip")  # no env
+    actions, _ = loaded.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(actions, expected)
+    assert (loaded.sampling, loaded.weight_cap, loaded.n_steps) == ("newest_plus_uniform", 5.0, 32)
+    loaded.set_env(make_vec_env("Pendulum-v1", n_envs=1, seed=3))
+    loaded.learn(64, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 96 + 64
+
+
+def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "CartPole-v1", **SMALL).learn(96)
+    model.save_replay_buffer(tmp_path / "replay.pkl")
+    model.save(tmp_path / "model.zip")
+
+    resumed = OffPolicyPPO.load(tmp_path / "model.zip", env=make_vec_env("CartPole-v1", n_envs=1, seed=5))
+    resumed.load_replay_buffer(tmp_path / "replay.pkl")
+    np.testing.assert_array_equal(resumed.replay_buffer.observations, model.replay_buffer.observations)
+    assert resumed.replay_buffer.size() == 96
+    resumed.learn(32, reset_num_timesteps=False)
+    assert resumed.replay_buffer.size() == 128
+    assert resumed.last_update_stats["data_age"] > 0
+
+    before = resumed.replay_buffer
+    (tmp_path / "garbage.pkl").write_bytes(b"not a pickle at all")
+    with pytest.raises(ValueError, match="could not read a replay buffer"):
+        resumed.load_replay_buffer(tmp_path / "garbage.pkl")
+    with open(tmp_path / "foreign.pkl", "wb") as file:
+        pickle.dump({"a": 1}, file)
+    with pytest.raises(ValueError, match="not a BehaviourReplayBuffer"):
+        resumed.load_replay_buffer(tmp_path / "foreign.pkl")
+    other = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(32)
+    other.save_replay_buffer(tmp_path / "pendulum.pkl")
+    with pytest.raises(ValueError, match="observation space"):
+        resumed.load_replay_buffer(tmp_path / "pendulum.pkl")
+    assert resumed.replay_buffer is before
+
+
+def test_corrupted_model_file_raises(tmp_path: pathlib.Path) -> None:
+    (tmp_path / "bad.zip").write_bytes(b"PK\x03\x04 broken")
+    with pytest.raises(Exception, match=r"(?i)zip|file"):
+        OffPolicyPPO.load(tmp_path / "bad.zip")
+
+
+def test_same_seed_same_result() -> None:
+    def train() -> list[th.Tensor]:
+        model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=96, **SMALL).learn(160)
+        return [p.detach().clone() for p in model.policy.parameters()]
+
+    for a, b in zip(train(), train(), strict=True):
+        assert th.equal(a, b)
+
+
+def test_gsde_actions_within_bounds_and_replay_keeps_unclipped() -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", use_sde=True, sde_sample_freq=4, **SMALL).learn(96)
+    space = model.action_space
+    obs = np.stack([space.sample() * 0 + model.observation_space.sample() for _ in range(50)])
+    actions, _ = model.predict(obs, deterministic=False)
+    assert np.all(actions >= space.low) and np.all(actions <= space.high)
+    log_std = OffPolicyPPO("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(log_std_init=1.0), **SMALL).learn(32)
+    # With std e^1 some sampled actions exceed Pendulum's [-2, 2]; the replay keeps them as sampled.
+    assert np.abs(log_std.replay_buffer.actions[:32]).max() > 2.0
+
+
+def test_identity_env_is_solved() -> None:
+    env = IdentityEnv(4, ep_length=32)
+    model = OffPolicyPPO("MlpPolicy", env, n_steps=128, batch_size=32, learning_rate=3e-3, seed=1)
+    model.learn(6_000)
+    mean_reward, _ = evaluate_policy(model, env, n_eval_episodes=10, deterministic=True)
+    assert mean_reward >= 0.9 * 32
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(n_steps=0), "n_steps"),
+        (dict(batch_size=0), "batch_size"),
+        (dict(n_epochs=0), "n_epochs"),
+        (dict(batch_size=64, n_steps=32), "batch_size"),
+        (dict(buffer_size=16, n_steps=32), "buffer_size"),
+        (dict(clip_range=0.0), "clip_range"),
+        (dict(clip_range=-0.1), "clip_range"),
+        (dict(clip_range_vf=0.0), "clip_range_vf"),
+        (dict(gae_lambda=1.2), "gae_lambda"),
+        (dict(gamma=-0.1), "gamma"),
+        (dict(rho_bar=0.0), "rho_bar"),
+        (dict(c_bar=-1.0), "c_bar"),
+        (dict(weight_cap=0.0), "weight_cap"),
+        (dict(sampling="random"), "sampling"),
+        (dict(advantage="td"), "advantage"),
+        (dict(segment_length=5, n_steps=32), "segment_length"),
+        (dict(batch_size=1, n_steps=32), "batch_size"),
+        (dict(learning_rate=-1.0), "learning_rate"),
+        (dict(target_kl=0.0), "target_kl"),
+    ],
+)
+def test_bad_arguments_raise_value_error_naming_the_parameter(kwargs: dict, name: str) -> None:
+    params = {**dict(n_steps=32, batch_size=16), **kwargs}
+    with pytest.raises(ValueError, match=name):
+        OffPolicyPPO("MlpPolicy", "CartPole-v1", **params)
+
+
+def test_unsupported_spaces_raise_value_error() -> None:
+    class TupleActionEnv(gym.Env):
+        observation_space = spaces.Box(-1, 1, (2,))
+        action_space = spaces.Tuple((spaces.Discrete(2), spaces.Discrete(2)))
+
+    with pytest.raises(ValueError, match="action space"):
+        OffPolicyPPO("MlpPolicy", TupleActionEnv(), **SMALL)
+
+
+class NaNEnv(gym.Env):
+    observation_space = spaces.Box(-1, 1, (2,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def __init__(self, bad: str) -> None:
+        self.bad, self.t = bad, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        obs = np.zeros(2, np.float32)
+        reward = 0.0
+        if self.t == 5:
+            if self.bad == "obs":
+                obs[0] = np.nan
+            else:
+                reward = np.inf
+        return obs, reward, False, False, {}
+
+
+@pytest.mark.parametrize("bad", ["obs", "reward"])
+def test_non_finite_env_data_raises(bad: str) -> None:
+    model = OffPolicyPPO("MlpPolicy", NaNEnv(bad), **SMALL)
+    with pytest.raises(ValueError, match="non-finite"):
+        model.learn(64)
+
+
+def test_load_with_other_number_of_envs_builds_a_matching_replay(tmp_path: pathlib.Path) -> None:
+    OffPolicyPPO("MlpPolicy", "CartPole-v1", **SMALL).learn(32).save(tmp_path / "m.zip")
+    model = OffPolicyPPO.load(tmp_path / "m.zip", env=make_vec_env("CartPole-v1", n_envs=2))
+    assert model.replay_buffer.n_envs == 2 and model.replay_buffer.size() == 0
+    model.learn(64)
+    assert model.replay_buffer.size() == 32
+
+
+@pytest.mark.parametrize("sampling", ["uniform", "newest_plus_uniform", "all"])
+@pytest.mark.parametrize("advantage", ["paper", "gae"])
+def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
+    model = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", buffer_size=96, sampling=sampling, segment_length=16, advantage=advantage, **SMALL
+    ).learn(4 * 32)
+    expected = {"uniform": 32, "newest_plus_uniform": 64, "all": 96}[sampling]
+    assert model.last_update_stats["n_samples"] == expected
