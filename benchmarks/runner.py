@@ -235,11 +235,11 @@ def load_grid(
           offppo_buf1:
             algo: offppo             # key of ALGOS
             hyperparams: offppo      # file <hyperparams_dir>/<name>.yml; default: algo; null: overrides only
-            overrides: {buffer_size_rollouts: 1, advantage: gae}
+            overrides: {replay_rollouts: 1, advantage: gae}
             # optional per variant: envs, seeds, n_timesteps, eval_freq, n_eval_episodes, checkpoint_freq, diag_freq
 
     ``overrides`` are merged into the file's entry for the env before any preprocessing, in the files' own
-    format (strings for ``policy_kwargs`` and schedules). ``buffer_size_rollouts: k`` stands for
+    format (strings for ``policy_kwargs`` and schedules). ``replay_rollouts: k`` stands for
     ``buffer_size = k * n_steps * n_envs``.
     """
     with open(grid_path, encoding="utf-8") as f:
@@ -268,7 +268,8 @@ def load_grid(
             else:
                 hyperparams, source = read_zoo_hyperparams(Path(hp_dir) / f"{hp_name}.yml", env_id)
             hyperparams.update(vdef.get("overrides") or {})
-            n_timesteps = vdef.get("n_timesteps", grid.get("n_timesteps", hyperparams.get("n_timesteps")))
+            candidates = (vdef.get("n_timesteps"), grid.get("n_timesteps"), hyperparams.get("n_timesteps"))
+            n_timesteps = next((n for n in candidates if n is not None), None)
             if n_timesteps is None:
                 raise ValueError(f"variant {variant} on {env_id}: no n_timesteps in grid, variant or hyperparameters")
             hyperparams.pop("n_timesteps", None)
@@ -345,11 +346,11 @@ def preprocess_hyperparams(spec: RunSpec) -> tuple[dict[str, Any], EnvSettings]:
     if hp.pop("callback", None) is not None:
         raise ValueError("hyperparameter 'callback' is not supported by the benchmark runner")
 
-    buffer_rollouts = hp.pop("buffer_size_rollouts", None)
-    if buffer_rollouts is not None:
+    replay_rollouts = hp.pop("replay_rollouts", None)  # the same key and meaning as sb3_offppo.zoo's
+    if replay_rollouts is not None:
         if spec.algo != "offppo":
-            raise ValueError(f"buffer_size_rollouts applies to offppo only, not {spec.algo}")
-        hp["buffer_size"] = int(buffer_rollouts) * int(hp.get("n_steps", 2048)) * settings.n_envs
+            raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
+        hp["buffer_size"] = int(replay_rollouts) * int(hp.get("n_steps", 2048)) * settings.n_envs
 
     hp = ExperimentManager._preprocess_schedules(hp)
     if isinstance(hp.get("train_freq"), list):
@@ -906,6 +907,11 @@ def save_grid_copy(grid: dict[str, Any], grid_path: Path, results_root: Path) ->
     grid_dir = results_root / str(grid["name"])
     grid_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(grid_dir / "grid.yml", Path(grid_path).read_text(encoding="utf-8"))
+    try:
+        source = Path(grid_path).resolve().relative_to(Path.cwd())
+    except ValueError:
+        source = Path(grid_path).resolve()
+    atomic_write_text(grid_dir / "grid_source.txt", f"{source}\n")
 
 
 def run_grid_local(

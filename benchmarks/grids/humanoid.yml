@@ -1,0 +1,19 @@
+# Humanoid-v4 at the paper's 10M steps: beyond a 2-core machine (about 4 hours per PPO-family run
+# and seed at best). The command for a machine that has the cores:
+#   python -m benchmarks.runner benchmarks/grids/humanoid.yml --jobs 10
+name: humanoid
+paper_table: true
+description: >-
+  OffPolicyPPO and PPO on Humanoid-v4 at the paper's 10M steps (hyperparams/{offppo,ppo}.yml), seeds 0-9.
+hyperparams_dir: hyperparams
+envs: [Humanoid-v4]
+seeds: "0-9"
+n_timesteps: 10000000
+eval_freq: 50000
+n_eval_episodes: 5
+checkpoint_freq: 200000
+variants:
+  offppo:
+    algo: offppo
+  ppo:
+    algo: ppo

@@ -1,0 +1,663 @@
+"""Benchmark report rebuilt from the result folders alone.
+
+Usage::
+
+    python -m benchmarks.report                      # benchmarks/results -> benchmarks/results/REPORT.md + figures/
+    python -m benchmarks.report --results DIR --out DIR/REPORT.md --threshold-source train
+
+The definitions used throughout are in :data:`DEFINITIONS` (printed at the top of the report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import shlex
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from benchmarks.runner import DEFAULT_RESULTS, atomic_write_text, parse_seeds, read_json, run_status
+
+#: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
+THRESHOLDS: dict[str, float] = {
+    "Swimmer": 90,
+    "Hopper": 3000,
+    "HalfCheetah": 3000,
+    "Walker2d": 3000,
+    "Ant": 3000,
+    "Humanoid": 5000,
+}
+TASKS = tuple(THRESHOLDS)
+
+#: the paper's Table 1 (thousands of steps, mean of the best 3 of 10 seeds; None = "/", not reached in budget).
+PAPER_TABLE1: dict[str, dict[str, float | None]] = {
+    "offppo": dict(zip(TASKS, (340, 210, 70, 220, 310, 2800), strict=True)),
+    "ppo": dict(zip(TASKS, (520, None, 140, 750, None, 6800), strict=True)),
+    "sac": dict(zip(TASKS, (None, 920, 70, 700, 680, 1000), strict=True)),
+    "td3": dict(zip(TASKS, (740, 380, 45, 285, 455, 950), strict=True)),
+}
+PAPER_NAMES = {"offppo": "Off-Policy PPO", "ppo": "PPO", "sac": "SAC", "td3": "TD3"}
+#: ours/paper ratio of steps to threshold within which we call the two "in agreement".
+AGREEMENT_RATIO = 1.5
+TRAIN_SMOOTHING_EPISODES = 10
+
+DEFINITIONS = """\
+Only finished runs (`done.json` present) enter the statistics; unfinished ones are listed with their progress,
+and anything not run says so. Definitions used throughout:
+
+- **Time to threshold** of a run: the first timestep at which the deterministic evaluation return (mean over the
+  run's `n_eval_episodes` evaluation episodes, `evals.csv`) is at least the threshold; "/" if it never is.
+  `--threshold-source train` uses instead the mean return of the last 10 finished training episodes
+  (`episodes.csv`), closer to the paper's "during training".
+- **Over all seeds**: median and interquartile range of the per-seed times (a run that never reaches the
+  threshold counts as later than every run that does, so a "/" quartile means that quartile did not reach it).
+- **Paper-style**: the mean of the 3 smallest per-seed times among N seeds ("best 3 of N"; the paper uses N = 10),
+  "/" unless 3 seeds reach the threshold.
+- **Final return** of a run: the mean return of its last evaluation (at the end of training). Across seeds:
+  interquartile mean (IQM) with a 95% stratified-bootstrap confidence interval (`rliable`).
+- **Learning curves**: mean over seeds of the evaluation return, 95% bootstrap CI band (`rliable`).
+- **KL**: `kl_pi_old_pi_new` of `updates.csv`, the exact KL(pi_old || pi_new) of each update on its states.
+"""
+
+
+def task_of(env_id: str) -> str:
+    return env_id.split("-v")[0]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Loading
+
+
+@dataclasses.dataclass
+class Run:
+    path: Path
+    spec: dict[str, Any]
+    status: str  # done | partial | new
+    timesteps: int
+    done: dict[str, Any] | None
+    evals: pd.DataFrame
+    episodes: pd.DataFrame
+    updates: pd.DataFrame
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return self.spec["grid"], self.spec["env_id"], self.spec["variant"]
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    if not path.exists() or path.stat().st_size == 0:
+        return pd.DataFrame({"timesteps": pd.Series(dtype=float)})
+    return pd.read_csv(path)
+
+
+def load_runs(results_root: Path) -> list[Run]:
+    runs = []
+    for spec_path in sorted(results_root.rglob("spec.json")):
+        run_dir = spec_path.parent
+        status, steps = run_status(run_dir)
+        runs.append(
+            Run(
+                path=run_dir,
+                spec=read_json(spec_path),
+                status=status,
+                timesteps=steps,
+                done=read_json(run_dir / "done.json") if status == "done" else None,
+                evals=_read_csv(run_dir / "evals.csv"),
+                episodes=_read_csv(run_dir / "episodes.csv"),
+                updates=_read_csv(run_dir / "updates.csv"),
+            )
+        )
+    return runs
+
+
+def load_grids(results_root: Path) -> dict[str, dict[str, Any]]:
+    """The grid definitions the runner copied next to their results (``<results>/<grid>/grid.yml``)."""
+    grids = {}
+    for path in sorted(results_root.glob("*/grid.yml")):
+        with open(path, encoding="utf-8") as f:
+            grid = yaml.safe_load(f)
+        source = path.with_name("grid_source.txt")
+        if source.exists():
+            grid["_source"] = source.read_text(encoding="utf-8").strip()
+        grids[str(grid["name"])] = grid
+    return grids
+
+
+def expected_runs(grid: dict[str, Any]) -> list[tuple[str, str, int]]:
+    """(env, variant, seed) of every run the grid defines."""
+    out = []
+    for variant, vdef in grid["variants"].items():
+        vdef = vdef or {}
+        for env_id in vdef.get("envs", grid["envs"]):
+            out.extend((env_id, variant, seed) for seed in parse_seeds(vdef.get("seeds", grid["seeds"])))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Statistics
+
+
+def time_to_threshold(timesteps: Sequence[float], values: Sequence[float], threshold: float) -> float | None:
+    """First timestep whose value is >= threshold, or None."""
+    for t, v in zip(timesteps, values, strict=True):
+        if v >= threshold:
+            return float(t)
+    return None
+
+
+def threshold_curve(run: Run, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(timesteps, value, wall_s) of the curve that thresholds are read from."""
+    if source == "eval":
+        df = run.evals
+        if "mean_return" not in df:
+            return np.array([]), np.array([]), np.array([])
+        return df["timesteps"].to_numpy(), df["mean_return"].to_numpy(), df["wall_s"].to_numpy()
+    df = run.episodes
+    if "return" not in df:
+        return np.array([]), np.array([]), np.array([])
+    smooth = df["return"].rolling(TRAIN_SMOOTHING_EPISODES, min_periods=TRAIN_SMOOTHING_EPISODES).mean()
+    return df["timesteps"].to_numpy(), smooth.fillna(-np.inf).to_numpy(), df["wall_s"].to_numpy()
+
+
+def run_time_to_threshold(run: Run, source: str) -> tuple[float | None, float | None]:
+    """(timesteps, training wall-clock seconds) at which the run first reaches its task's threshold."""
+    threshold = THRESHOLDS.get(task_of(run.spec["env_id"]))
+    if threshold is None:
+        return None, None
+    ts, values, wall = threshold_curve(run, source)
+    hit = time_to_threshold(ts, values, threshold)
+    if hit is None:
+        return None, None
+    return hit, float(wall[np.flatnonzero(ts == hit)[0]])
+
+
+def summarize_times(times: Sequence[float | None]) -> dict[str, Any]:
+    """Median/IQR over all seeds (None = not reached, ranked after every reached time) and best-3 mean."""
+    n = len(times)
+    reached = sorted(t for t in times if t is not None)
+    out: dict[str, Any] = {"n": n, "n_reached": len(reached)}
+    if n == 0:
+        return out
+    never = math.inf
+    ranked = np.array(reached + [never] * (n - len(reached)), dtype=float)
+    # Linear interpolation between order statistics, "/" once the upper one is a run that never got there.
+    for name, q in (("q25", 25), ("median", 50), ("q75", 75)):
+        upper = np.percentile(ranked, q, method="higher")
+        out[name] = None if math.isinf(upper) else float(np.percentile(np.minimum(ranked, 1e300), q))
+    out["best3"] = float(np.mean(reached[:3])) if len(reached) >= 3 else None
+    return out
+
+
+def fmt_k(steps: float | None) -> str:
+    return "/" if steps is None else f"{steps / 1000:.0f}"
+
+
+def _steps(steps: float | None) -> str:
+    return "not reached" if steps is None else f"{steps / 1000:.0f}k"
+
+
+def iqm_with_ci(scores: dict[str, np.ndarray], reps: int, seed: int = 0) -> dict[str, tuple[float, float, float]]:
+    """IQM and 95% stratified-bootstrap CI per method; ``scores[m]`` has shape (runs, tasks)."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    usable = {k: v for k, v in scores.items() if v.shape[0] >= 1}
+    if not usable:
+        return {}
+    with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = rly.get_interval_estimates(
+            usable,
+            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            reps=reps,
+            random_state=np.random.RandomState(seed),
+        )
+    return {k: (float(point[k][0]), float(interval[k][0][0]), float(interval[k][1][0])) for k in usable}
+
+
+def final_return(run: Run) -> float | None:
+    if "mean_return" not in run.evals or run.evals.empty:
+        return None
+    return float(run.evals["mean_return"].iloc[-1])
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Figures
+
+
+def _curve_matrix(runs: Sequence[Run], x_col: str, y_col: str, frame: Callable[[Run], pd.DataFrame], smooth: int = 1):
+    """Per-seed curves interpolated on a common x grid (up to the shortest run); None if nothing to plot."""
+    curves = []
+    for run in runs:
+        df = frame(run)
+        if y_col not in df or df[y_col].dropna().empty:
+            continue
+        df = df[[x_col, y_col]].dropna()
+        y = df[y_col].rolling(smooth, min_periods=1).mean() if smooth > 1 else df[y_col]
+        curves.append((df[x_col].to_numpy(dtype=float), y.to_numpy(dtype=float)))
+    if not curves:
+        return None
+    x_max = min(c[0][-1] for c in curves)
+    grid = np.unique(np.concatenate([c[0][c[0] <= x_max] for c in curves]))
+    if len(grid) > 200:
+        grid = np.linspace(grid[0], grid[-1], 200)
+    return grid, np.stack([np.interp(grid, x, y) for x, y in curves])
+
+
+def _mean_ci(matrix: np.ndarray, reps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from rliable import library as rly
+
+    if matrix.shape[0] < 2:
+        mean = matrix.mean(axis=0)
+        return mean, mean, mean
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = rly.get_interval_estimates(
+            {"m": matrix}, lambda x: np.mean(x, axis=0), reps=reps, random_state=np.random.RandomState(0)
+        )
+    return point["m"], interval["m"][0], interval["m"][1]
+
+
+def plot_panels(
+    runs_by_env: dict[str, dict[str, list[Run]]],
+    y_col: str,
+    frame: Callable[[Run], pd.DataFrame],
+    ylabel: str,
+    path: Path,
+    reps: int,
+    logy: bool = False,
+    smooth: int = 1,
+    thresholds: bool = False,
+) -> bool:
+    """One panel per env, one line (mean and 95% CI band) per variant. False if there was nothing to plot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = []
+    for env_id, by_variant in runs_by_env.items():
+        lines = {}
+        for variant, runs in by_variant.items():
+            data = _curve_matrix(runs, "timesteps", y_col, frame, smooth)
+            if data is not None:
+                lines[variant] = data
+        if lines:
+            panels.append((env_id, lines))
+    if not panels:
+        return False
+    cols = min(3, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
+    for ax, (env_id, lines) in zip(axes.flat, panels, strict=False):
+        for variant, (grid, matrix) in lines.items():
+            mean, lo, hi = _mean_ci(matrix, reps)
+            ax.plot(grid, mean, label=f"{variant} (n={matrix.shape[0]})")
+            ax.fill_between(grid, lo, hi, alpha=0.2)
+        threshold = THRESHOLDS.get(task_of(env_id))
+        if thresholds and threshold is not None:
+            ax.axhline(threshold, color="grey", linestyle=":", linewidth=1)
+        ax.set_title(env_id)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(ylabel)
+        if logy:
+            ax.set_yscale("log")
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.axis("off")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return True
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Markdown
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+class ReportBuilder:
+    def __init__(self, results_root: Path, out: Path, threshold_source: str, reps: int, command: str) -> None:
+        self.root = results_root
+        self.out = out
+        self.fig_dir = out.parent / "figures"
+        self.source = threshold_source
+        self.reps = reps
+        self.command = command
+        self.runs = load_runs(results_root)
+        self.grids = load_grids(results_root)
+        for run in self.runs:  # runs whose grid file is missing still get reported
+            grid = run.spec["grid"]
+            if grid not in self.grids:
+                self.grids[grid] = {"name": grid, "envs": [], "seeds": [], "variants": {}}
+
+    def finished(self, grid: str) -> dict[str, dict[str, list[Run]]]:
+        """env -> variant -> finished runs (sorted by seed), in the grid file's order."""
+        out: dict[str, dict[str, list[Run]]] = {}
+        g = self.grids[grid]
+        for env_id, variant, _ in expected_runs(g):
+            out.setdefault(env_id, {}).setdefault(variant, [])
+        for run in sorted(self.runs, key=lambda r: r.spec["seed"]):
+            if run.spec["grid"] == grid and run.status == "done":
+                out.setdefault(run.spec["env_id"], {}).setdefault(run.spec["variant"], []).append(run)
+        return out
+
+    def status_cell(self, grid: str, env_id: str, variant: str) -> str:
+        """'not run', or 'k/n done' plus unfinished runs' progress."""
+        expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
+        runs = [r for r in self.runs if r.key == (grid, env_id, variant)]
+        done = [r for r in runs if r.status == "done"]
+        partial = [r for r in runs if r.status != "done"]
+        if not runs:
+            return "not run"
+        text = f"{len(done)}/{max(len(expected), len(runs))} done"
+        if partial:
+            budget = partial[0].spec["n_timesteps"]
+            text += "; running: " + ", ".join(f"seed {r.spec['seed']} at {r.timesteps}/{budget}" for r in partial)
+        return text
+
+    # -- sections ----------------------------------------------------------------------------------------------
+
+    def build(self) -> str:
+        parts = [
+            "# Benchmark report",
+            "",
+            f"Regenerate: `{self.command}`. Built from the result folders under `{self._rel(self.root)}` alone.",
+            "",
+            DEFINITIONS.strip(),
+            "",
+            f"Thresholds are read from **{'evaluation' if self.source == 'eval' else 'smoothed training'}** returns.",
+            "",
+        ]
+        parts += self.table1_section()
+        for grid in self.grids:
+            parts += self.grid_section(grid)
+        return "\n".join(parts) + "\n"
+
+    def _rel(self, path: Path) -> str:
+        try:
+            return str(path.resolve().relative_to(Path.cwd()))
+        except ValueError:
+            return str(path)
+
+    def paper_grids(self) -> list[str]:
+        return [g for g, d in self.grids.items() if d.get("paper_table")]
+
+    def table1_section(self) -> list[str]:
+        """The paper's Table 1 beside ours, from every grid marked ``paper_table: true``."""
+        ours: dict[tuple[str, str], list[Run]] = {}
+        budgets: dict[tuple[str, str], str] = {}
+        for grid in self.paper_grids():
+            for env_id, by_variant in self.finished(grid).items():
+                for variant, runs in by_variant.items():
+                    if variant in PAPER_TABLE1 and task_of(env_id) in THRESHOLDS:
+                        ours.setdefault((variant, task_of(env_id)), []).extend(runs)
+                        expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
+                        spec = runs[0].spec if runs else None
+                        budget = f"{spec['n_timesteps'] / 1000:g}k steps" if spec else "?"
+                        budgets[(variant, task_of(env_id))] = f"{budget}, seeds {_seed_list(expected)}"
+        lines = [
+            "## Table 1: timesteps to reach the threshold (thousands)",
+            "",
+            "Thresholds: " + ", ".join(f"{t} {v}" for t, v in THRESHOLDS.items()) + ". "
+            "Paper: mean of the best 3 of 10 seeds, within 1M steps (Humanoid 10M). "
+            "Ours: over all seeds, median [interquartile range] (seeds that reached it / seeds); "
+            "paper-style: mean of the best 3 of N seeds.",
+            "",
+        ]
+        header = ["algorithm", "statistic", *TASKS]
+        rows = []
+        comparisons = []
+        for algo, paper in PAPER_TABLE1.items():
+            name = PAPER_NAMES[algo]
+            rows.append([name, "paper (best 3 of 10)", *(fmt_k(v * 1000) if v else "/" for v in paper.values())])
+            median_row, best_row = [name, "ours: median [IQR]"], [name, "ours: best 3 of N"]
+            for task in TASKS:
+                runs = ours.get((algo, task))
+                if not runs:
+                    cell = self._table1_missing(algo, task)
+                    median_row.append(cell)
+                    best_row.append(cell)
+                    continue
+                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in runs])
+                median_row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
+                best_row.append(f"{fmt_k(s['best3'])} (N={s['n']})")
+                comparisons.append(self._compare(name, task, paper[task], s, budgets[(algo, task)]))
+            rows += [median_row, best_row]
+        lines += [md_table(header, rows), ""]
+        if budgets:
+            lines += [
+                "Budgets and seeds of our runs: " + "; ".join(f"{PAPER_NAMES[a]} {t}: {b}" for (a, t), b in budgets.items()),
+                "",
+            ]
+        lines += ["### Where we agree with the paper", ""]
+        lines += [
+            f"Rule: our best-3-of-N time within a factor {AGREEMENT_RATIO} of the paper's counts as agreement; "
+            "both '/' agree; a '/' against a number disagrees. Our SAC/TD3 budgets may be smaller than the paper's "
+            "1M (see above), so a '/' there can mean 'not within our budget'.",
+            "",
+        ]
+        lines += [f"- {c}" for c in comparisons] or ["- No finished runs of the paper grids yet: nothing to compare."]
+        lines += ["", *self._offppo_vs_ppo(ours)]
+        return [*lines, ""]
+
+    def _table1_missing(self, algo: str, task: str) -> str:
+        for grid in self.paper_grids():
+            for env_id, variant, _ in expected_runs(self.grids[grid]):
+                if variant == algo and task_of(env_id) == task:
+                    cell = self.status_cell(grid, env_id, variant)
+                    return "not run" if cell == "not run" else f"({cell})"
+        return "not run"
+
+    def _compare(self, name: str, task: str, paper: float | None, s: dict[str, Any], budget: str) -> str:
+        ours = s["best3"]
+        paper_steps = paper * 1000 if paper is not None else None
+        if ours is None and paper_steps is None:
+            verdict = "agree: neither reaches the threshold"
+        elif ours is None:
+            verdict = f"disagree: the paper reaches it at {fmt_k(paper_steps)}k, ours does not (best 3 of {s['n']})"
+        elif paper_steps is None:
+            verdict = f"disagree: ours reaches it at {fmt_k(ours)}k (best 3 of {s['n']}), the paper's does not"
+        else:
+            ratio = ours / paper_steps
+            if 1 / AGREEMENT_RATIO <= ratio <= AGREEMENT_RATIO:
+                verdict = f"agree: {fmt_k(ours)}k vs the paper's {fmt_k(paper_steps)}k (x{ratio:.2f})"
+            else:
+                word = "slower" if ratio > 1 else "faster"
+                verdict = f"disagree ({word}): {fmt_k(ours)}k vs the paper's {fmt_k(paper_steps)}k (x{ratio:.2f})"
+        return f"{name} on {task} ({budget}): {verdict}."
+
+    def _offppo_vs_ppo(self, ours: dict[tuple[str, str], list[Run]]) -> list[str]:
+        """The paper's central claim, task by task, on medians over all seeds."""
+        lines = ["### The paper's claim: Off-Policy PPO reaches the threshold in fewer steps than PPO", ""]
+        for task in TASKS:
+            a, b = ours.get(("offppo", task)), ours.get(("ppo", task))
+            if not a or not b:
+                lines.append(f"- {task}: not run (needs finished offppo and ppo runs).")
+                continue
+            sa = summarize_times([run_time_to_threshold(r, self.source)[0] for r in a])
+            sb = summarize_times([run_time_to_threshold(r, self.source)[0] for r in b])
+            ma, mb = sa["median"], sb["median"]
+            if ma is None and mb is None:
+                verdict = "neither reaches it (median over seeds)"
+            elif mb is None or (ma is not None and ma < mb):
+                verdict = f"holds: median {_steps(ma)} vs PPO {_steps(mb)}"
+            elif ma == mb:
+                verdict = f"tie: median {_steps(ma)} for both"
+            else:
+                verdict = f"does not hold: median {_steps(ma)} vs PPO {_steps(mb)}"
+            lines.append(f"- {task} (seeds {sa['n']} vs {sb['n']}): {verdict}.")
+        return lines
+
+    def grid_section(self, grid: str) -> list[str]:
+        g = self.grids[grid]
+        finished = self.finished(grid)
+        lines = [f"## Grid `{grid}`", ""]
+        if g.get("description"):
+            lines += [str(g["description"]).strip(), ""]
+        source = g.get("_source", f"benchmarks/grids/{grid}.yml")
+        lines += [f"Run it: `python -m benchmarks.runner {source} --jobs 2`. Seeds: "]
+        variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
+        seeds_line = "; ".join(
+            f"{v}: {_seed_list(sorted({s for e, vv, s in expected_runs(g) if vv == v}))}" for v in g["variants"]
+        )
+        lines[-1] += (seeds_line or "as in the run folders") + "."
+        lines.append("")
+        notes = self.root / grid / "notes.md"
+        if notes.exists():
+            lines += ["### Notes", "", notes.read_text(encoding="utf-8").strip(), ""]
+        lines += ["### Status", ""]
+        envs = list(finished)
+        lines += [md_table(["variant", *envs], [[v, *(self.status_cell(grid, e, v) for e in envs)] for v in variants]), ""]
+        lines += self._final_return_table(finished, variants)
+        lines += self._threshold_and_wallclock(finished, variants)
+        lines += self._per_seed(finished, variants)
+        lines += self._figures(grid, finished)
+        return lines
+
+    def _final_return_table(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
+        lines = ["### Final return: IQM [95% bootstrap CI] (finished seeds)", ""]
+        cells: dict[tuple[str, str], str] = {}
+        for env_id, by_variant in finished.items():
+            scores = {}
+            for variant, runs in by_variant.items():
+                values = [v for v in (final_return(r) for r in runs) if v is not None]
+                if values:
+                    scores[variant] = np.array(values, dtype=float)[:, None]
+            for variant, (iqm, lo, hi) in iqm_with_ci(scores, self.reps).items():
+                n = scores[variant].shape[0]
+                budget = by_variant[variant][0].spec["n_timesteps"]
+                ci = f"[{lo:.0f}, {hi:.0f}]" if n >= 2 else "(no CI, n=1)"
+                cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n} at {budget / 1000:g}k steps"
+        rows = [[v, *(cells.get((e, v), "not run") for e in finished)] for v in variants]
+        return [*lines, md_table(["variant", *finished], rows), ""]
+
+    def _threshold_and_wallclock(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
+        envs = [e for e in finished if task_of(e) in THRESHOLDS]
+        rows, wall_rows = [], []
+        for variant in variants:
+            row, wall_row = [variant], [variant]
+            for env_id in finished:
+                runs = finished[env_id].get(variant, [])
+                if not runs:
+                    if env_id in envs:
+                        row.append("not run")
+                    wall_row.append("not run")
+                    continue
+                hits = [run_time_to_threshold(r, self.source) for r in runs]
+                sps = float(np.median([r.done["steps_per_s"] for r in runs if r.done]))
+                minutes = float(np.median([r.done["train_wall_s"] for r in runs if r.done])) / 60
+                reached = [w for t, w in hits if t is not None and w is not None]
+                to_thr = f"{np.median(reached) / 60:.1f} ({len(reached)}/{len(runs)})" if reached else "/"
+                if env_id in envs:
+                    s = summarize_times([t for t, _ in hits])
+                    row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
+                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min, to threshold {to_thr}")
+                else:
+                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min")
+            rows.append(row)
+            wall_rows.append(wall_row)
+        lines = []
+        if envs:
+            lines += [
+                "### Timesteps to threshold (thousands): median [IQR] (reached/seeds)",
+                "",
+                md_table(["variant", *envs], rows),
+                "",
+            ]
+        lines += [
+            "### Wall clock (one CPU thread per run): median steps/s, median training minutes, "
+            "median minutes to threshold (reached/seeds); evaluation and checkpoint time excluded",
+            "",
+            md_table(["variant", *finished], wall_rows),
+            "",
+        ]
+        return lines
+
+    def _per_seed(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
+        rows = []
+        for env_id, by_variant in finished.items():
+            for variant in variants:
+                for run in by_variant.get(variant, []):
+                    t, _ = run_time_to_threshold(run, self.source)
+                    fr = final_return(run)
+                    rows.append(
+                        [
+                            env_id,
+                            variant,
+                            run.spec["seed"],
+                            run.done["num_timesteps"] if run.done else "",
+                            f"{fr:.1f}" if fr is not None else "",
+                            fmt_k(t) if task_of(env_id) in THRESHOLDS else "",
+                        ]
+                    )
+        if not rows:
+            return ["### Every seed", "", "No finished runs.", ""]
+        header = ["env", "variant", "seed", "steps", "final return", "k steps to threshold"]
+        return ["### Every seed", "", md_table(header, rows), ""]
+
+    def _figures(self, grid: str, finished: dict[str, dict[str, list[Run]]]) -> list[str]:
+        lines = ["### Figures", ""]
+        specs = [
+            ("curves", "mean_return", lambda r: r.evals, "evaluation return", False, 1, True),
+            ("kl", "kl_pi_old_pi_new", lambda r: r.updates, "KL(pi_old || pi_new) per update", True, 10, False),
+            ("ess", "ess", lambda r: r.updates, "ESS of the behaviour weights", False, 10, False),
+        ]
+        variants = {v for by in finished.values() for v in by}
+        if {"offppo", "ppo"} <= variants:
+            pair = {e: {v: by[v] for v in ("offppo", "ppo") if v in by} for e, by in finished.items()}
+            specs_pair = [("curves_offppo_vs_ppo", "mean_return", lambda r: r.evals, "evaluation return", False, 1, True)]
+        else:
+            pair, specs_pair = {}, []
+        for data, todo in ((finished, specs), (pair, specs_pair)):
+            for name, y, frame, ylabel, logy, smooth, thr in todo:
+                path = self.fig_dir / f"{grid}_{name}.png"
+                if plot_panels(data, y, frame, ylabel, path, self.reps, logy=logy, smooth=smooth, thresholds=thr):
+                    rel = path.relative_to(self.out.parent)
+                    lines += [f"![{grid} {name}]({rel})", "", f"`{rel}`: {ylabel}, mean and 95% CI over seeds.", ""]
+                else:
+                    lines += [f"`{grid}_{name}`: no data yet (not run).", ""]
+        return lines
+
+
+def _seed_list(seeds: Sequence[int]) -> str:
+    seeds = sorted(set(seeds))
+    if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(map(str, seeds)) or "none"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.report", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="results root (default: %(default)s)")
+    parser.add_argument("--out", type=Path, default=None, help="Markdown file (default: <results>/REPORT.md)")
+    parser.add_argument("--threshold-source", choices=("eval", "train"), default="eval")
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    args = parser.parse_args(argv)
+    out = args.out or args.results / "REPORT.md"
+    command = shlex.join(["python", "-m", "benchmarks.report", *(sys.argv[1:] if argv is None else argv)])
+    builder = ReportBuilder(args.results, out, args.threshold_source, args.reps, command)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, builder.build())
+    print(f"wrote {out} ({len(builder.runs)} run folders, {sum(r.status == 'done' for r in builder.runs)} finished)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,378 @@
+"""Tests of the benchmark harness: runner layout, resume after a real kill, threshold statistics, report from files."""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from benchmarks import report, runner
+
+REPO = Path(__file__).resolve().parent.parent
+TINY_PPO = {"n_steps": 256, "batch_size": 64, "n_epochs": 2, "policy_kwargs": "dict(net_arch=[32, 32], activation_fn=nn.Tanh)"}
+
+
+def write_grid(tmp_path: Path, name: str, variants: dict[str, Any], **settings: Any) -> Path:
+    grid = {
+        "name": name,
+        "envs": ["CartPole-v1"],
+        "seeds": [0, 1],
+        "n_timesteps": 1500,
+        "eval_freq": 500,
+        "n_eval_episodes": 2,
+        "checkpoint_freq": 500,
+        "variants": variants,
+        **settings,
+    }
+    path = tmp_path / f"{name}.yml"
+    path.write_text(yaml.safe_dump(grid))
+    return path
+
+
+def attempts(run_dir: Path) -> list[dict[str, Any]]:
+    return json.loads((run_dir / "meta.json").read_text())["attempts"]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Hyperparameters and grids
+
+
+def test_zoo_hyperparams_are_parsed_like_the_zoo(tmp_path: Path) -> None:
+    hp_dir = tmp_path / "hp"
+    hp_dir.mkdir()
+    (hp_dir / "offppo.yml").write_text(
+        "CartPole-v1:\n"
+        "  n_timesteps: !!float 2e4\n"
+        "  policy: MlpPolicy\n"
+        "  n_envs: 2\n"
+        "  n_steps: 128\n"
+        "  learning_rate: lin_1e-3\n"
+        '  normalize: "dict(norm_obs=True, norm_reward=False)"\n'
+        "  gamma: 0.98\n"
+        '  policy_kwargs: "dict(net_arch=dict(pi=[16], vf=[16]), activation_fn=nn.ReLU)"\n'
+    )
+    grid = write_grid(
+        tmp_path,
+        "hp",
+        {"a": {"algo": "offppo", "overrides": {"replay_rollouts": 3, "clip_range": 0.1}}},
+        n_timesteps=None,
+        seeds=[4],
+    )
+    _, specs = runner.load_grid(grid, hyperparams_dir=hp_dir)
+    assert [(s.variant, s.env_id, s.seed, s.n_timesteps) for s in specs] == [("a", "CartPole-v1", 4, 20000)]
+    kwargs, settings = runner.preprocess_hyperparams(specs[0])
+    import torch.nn as nn
+
+    assert kwargs["buffer_size"] == 3 * 128 * 2
+    assert kwargs["policy_kwargs"]["activation_fn"] is nn.ReLU
+    assert kwargs["learning_rate"](1.0) == pytest.approx(1e-3) and kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
+    assert kwargs["clip_range"](0.3) == pytest.approx(0.1)
+    assert settings.n_envs == 2
+    assert settings.normalize_kwargs == {"norm_obs": True, "norm_reward": False, "gamma": 0.98}
+    assert "n_envs" not in kwargs and "normalize" not in kwargs and "n_timesteps" not in kwargs
+
+
+@pytest.mark.parametrize("grid", sorted((REPO / "benchmarks" / "grids").glob("*.yml")), ids=lambda p: p.stem)
+def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) -> None:
+    data, specs = runner.load_grid(grid)
+    assert specs, grid
+    assert len({s.run_dir for s in specs}) == len(specs)
+    for spec in specs:
+        runner.preprocess_hyperparams(spec)  # every string (schedules, policy_kwargs) evaluates
+    if data["name"] == "main":
+        assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}
+        assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Runner: layout, skip, resume
+
+
+def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> None:
+    grid = write_grid(
+        tmp_path,
+        "tiny",
+        {
+            "ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO},
+            "sac": {
+                "algo": "sac",
+                "hyperparams": None,
+                "envs": ["Pendulum-v1"],
+                "seeds": [0],
+                "n_timesteps": 300,
+                "diag_freq": 50,
+                "overrides": {"learning_starts": 100, "buffer_size": 1000, "policy_kwargs": "dict(net_arch=[16])"},
+            },
+        },
+    )
+    results = tmp_path / "results"
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    for seed in (0, 1):
+        run_dir = results / "tiny" / "CartPole-v1" / "ppo" / f"seed_{seed}"
+        names = {p.name for p in run_dir.iterdir()}
+        assert {"spec.json", "meta.json", "episodes.csv", "evals.csv", "updates.csv", "done.json", "final_model.zip"} <= names
+        assert not any(n.endswith(".tmp") or n.startswith("checkpoint") or n == "lock" for n in names)
+        done = json.loads((run_dir / "done.json").read_text())
+        assert done["num_timesteps"] == 1536  # 6 rollouts of 256 cover the 1500-step budget
+        assert done["steps_per_s"] > 0 and done["train_wall_s"] > 0
+        evals = runner.read_csv_rows(run_dir / "evals.csv")
+        assert [e["timesteps"] for e in evals] == [0, 512, 1024, 1536]
+        assert all(e["n_episodes"] == 2 and len(str(e["returns"]).split(";")) == 2 for e in evals)
+        updates = runner.read_csv_rows(run_dir / "updates.csv")
+        assert [u["timesteps"] for u in updates] == [256 * k for k in range(1, 7)]
+        assert all(u["kl_pi_old_pi_new"] > 0 and "value_loss" in u and "approx_kl" in u for u in updates)
+        episodes = runner.read_csv_rows(run_dir / "episodes.csv")
+        assert len(episodes) == done["n_episodes"] > 0
+        assert all(e["length"] >= 1 and e["return"] == e["length"] for e in episodes)  # CartPole: +1 per step
+        meta = json.loads((run_dir / "meta.json").read_text())
+        assert meta["versions"]["stable_baselines3"] and meta["versions"]["torch"] and "benchmarks" in meta["command"]
+        assert json.loads((run_dir / "spec.json").read_text())["seed"] == seed
+    seeds_returns = [
+        [e["return"] for e in runner.read_csv_rows(results / "tiny/CartPole-v1/ppo" / f"seed_{s}/episodes.csv")]
+        for s in (0, 1)
+    ]
+    assert seeds_returns[0] != seeds_returns[1]
+    sac_dir = results / "tiny" / "Pendulum-v1" / "sac" / "seed_0"
+    sac_updates = runner.read_csv_rows(sac_dir / "updates.csv")
+    assert sac_updates and all(b["timesteps"] - a["timesteps"] >= 50 for a, b in itertools.pairwise(sac_updates))
+    assert "critic_loss" in sac_updates[0]
+    assert (results / "tiny" / "grid.yml").exists()
+
+    stamps = {p: p.stat().st_mtime_ns for p in results.rglob("done.json")}
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert {p: p.stat().st_mtime_ns for p in results.rglob("done.json")} == stamps
+    assert all(len(attempts(p.parent)) == 1 for p in stamps)
+
+
+def _run_killed(grid: Path, results: Path, kill_at: int, extra: list[str]) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, runner.KILL_ENV_VAR: str(kill_at)}
+    return subprocess.run(
+        [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), *extra],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "offppo"])
+def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> None:
+    if algo == "offppo" and importlib.util.find_spec("sb3_offppo.offppo") is None:
+        pytest.skip("OffPolicyPPO not in the tree yet")
+    variants = {
+        "ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO},
+        "sac": {
+            "algo": "sac",
+            "hyperparams": None,
+            "diag_freq": 50,
+            "overrides": {"learning_starts": 50, "buffer_size": 2000, "policy_kwargs": "dict(net_arch=[16])"},
+        },
+        "offppo": {
+            "algo": "offppo",
+            "hyperparams": None,
+            "overrides": {**TINY_PPO, "replay_rollouts": 3, "normalize": True, "policy_kwargs": "dict(net_arch=[16])"},
+        },
+    }
+    budget = 400 if algo == "sac" else 1500
+    grid = write_grid(
+        tmp_path,
+        "resume",
+        {algo: variants[algo]},
+        envs=["Pendulum-v1"],
+        seeds=[3],
+        n_timesteps=budget,
+        checkpoint_freq=200 if algo == "sac" else 500,
+        eval_freq=200 if algo == "sac" else 500,
+    )
+    results = tmp_path / "results"
+    run_dir = results / "resume" / "Pendulum-v1" / algo / "seed_3"
+    killed = _run_killed(grid, results, kill_at=200 if algo == "sac" else 500, extra=[])
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    assert not (run_dir / "done.json").exists()
+    state = json.loads((run_dir / "checkpoint" / "state.json").read_text())
+    ckpt = state["num_timesteps"]
+    assert 0 < ckpt < budget
+    assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists() == (algo != "ppo")
+    assert (run_dir / "checkpoint" / "vecnormalize.pkl").exists() == (algo == "offppo")
+    assert runner.run_status(run_dir) == ("partial", ckpt)
+    before = {name: runner.read_csv_rows(run_dir / f"{name}.csv") for name in ("episodes", "evals", "updates")}
+    listed = subprocess.run(
+        [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), "--list"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert listed.stdout.split() == ["partial", f"{ckpt}/{budget}", f"resume/Pendulum-v1/{algo}/seed_3"]
+
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["num_timesteps"] >= budget and done["n_attempts"] == 2
+    first, second = attempts(run_dir)
+    assert first["from_timesteps"] == 0 and "ended_at" not in first  # killed
+    assert second["from_timesteps"] == ckpt
+    if algo != "ppo":
+        assert second["replay_buffer_size"] > 0  # the replay came back, not an empty buffer
+    for name, rows in before.items():
+        after = runner.read_csv_rows(run_dir / f"{name}.csv")
+        kept = [r for r in rows if r["timesteps"] <= ckpt]
+        assert after[: len(kept)] == kept  # rows up to the checkpoint survive unchanged
+        times = [r["timesteps"] for r in after]
+        assert times == sorted(times)
+        assert any(t > ckpt for t in times)
+    if algo == "ppo":
+        assert runner.read_csv_rows(run_dir / "updates.csv")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
+
+
+def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
+    grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    _, (spec,) = runner.load_grid(grid)
+    run_dir = tmp_path / "results" / spec.run_dir
+    run_dir.mkdir(parents=True)
+    runner.atomic_write_json(run_dir / "spec.json", {**spec.to_dict(), "n_timesteps": 99})
+    with pytest.raises(ValueError, match="n_timesteps"):
+        runner.run_one(spec.to_dict(), str(tmp_path / "results"))
+    (tmp_path / "results" / "STOP").touch()
+    (run_dir / "spec.json").unlink()
+    assert "stop requested" in runner.run_one(spec.to_dict(), str(tmp_path / "results"))
+    assert runner.run_status(run_dir) == ("new", 0)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install sb3-offppo[ray])")
+@pytest.mark.slow
+def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
+    grid = write_grid(tmp_path, "ray", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0
+    assert (tmp_path / "r" / "ray" / "CartPole-v1" / "ppo" / "seed_0" / "done.json").exists()
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Report from synthetic files
+
+
+def test_threshold_statistics_on_known_curves() -> None:
+    ts = [0, 100, 200, 300]
+    assert report.time_to_threshold(ts, [0, 2999, 3000, 10], 3000) == 200
+    assert report.time_to_threshold(ts, [0, 1, 2, 3], 3000) is None
+    s = report.summarize_times([400.0, 100.0, None, 300.0, 200.0])
+    assert s["n"] == 5 and s["n_reached"] == 4
+    assert s["median"] == 300 and s["q25"] == 200 and s["q75"] == 400
+    assert s["best3"] == pytest.approx(200)
+    worst = report.summarize_times([None, None, 100.0])
+    assert worst["median"] is None and worst["q25"] is None and worst["best3"] is None
+    half = report.summarize_times([100.0, None])
+    assert half["q25"] is None and half["median"] is None and half["n_reached"] == 1
+
+
+def fake_run(root: Path, grid: str, env_id: str, variant: str, seed: int, curve: list[float], step: int, done: bool) -> None:
+    spec = {
+        "grid": grid,
+        "variant": variant,
+        "algo": variant,
+        "env_id": env_id,
+        "seed": seed,
+        "n_timesteps": step * (len(curve) - 1),
+        "hyperparams": {},
+        "hyperparams_source": "test",
+        "eval_freq": step,
+        "n_eval_episodes": 1,
+        "checkpoint_freq": step,
+        "diag_freq": 0,
+    }
+    run_dir = root / grid / env_id / variant / f"seed_{seed}"
+    run_dir.mkdir(parents=True)
+    runner.atomic_write_json(run_dir / "spec.json", spec)
+    evals = [
+        {"timesteps": i * step, "wall_s": i * 60.0, "mean_return": r, "n_episodes": 1, "returns": f"{r}"}
+        for i, r in enumerate(curve)
+    ]
+    runner.write_csv_atomic(run_dir / "evals.csv", evals)
+    runner.write_csv_atomic(
+        run_dir / "updates.csv", [{"timesteps": i * step, "kl_pi_old_pi_new": 0.01 / (i + 1)} for i in range(1, len(curve))]
+    )
+    runner.write_csv_atomic(
+        run_dir / "episodes.csv", [{"timesteps": i * step, "return": r, "length": 1} for i, r in enumerate(curve)]
+    )
+    if done:
+        n = spec["n_timesteps"]
+        runner.atomic_write_json(run_dir / "done.json", {"num_timesteps": n, "steps_per_s": 500.0, "train_wall_s": n / 500.0})
+    else:
+        (run_dir / "checkpoint").mkdir()
+        runner.atomic_write_json(run_dir / "checkpoint" / "state.json", {"num_timesteps": step})
+
+
+def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
+    root = tmp_path / "results"
+    step = 100_000
+    grid = {
+        "name": "main",
+        "paper_table": True,
+        "envs": ["Hopper-v4", "Walker2d-v4"],
+        "seeds": [0, 1, 2, 3],
+        "variants": {"offppo": {"algo": "offppo"}, "ppo": {"algo": "ppo"}},
+    }
+    (root / "main").mkdir(parents=True)
+    (root / "main" / "grid.yml").write_text(yaml.safe_dump(grid))
+    # Hopper: offppo seed k reaches 3000 at (k + 1) * 100k; ppo never does. Walker2d: one unfinished ppo run only.
+    for seed in range(4):
+        curve = [0.0] * (seed + 1) + [3000.0] + [3500.0] * (4 - seed)
+        fake_run(root, "main", "Hopper-v4", "offppo", seed, curve, step, done=True)
+        fake_run(root, "main", "Hopper-v4", "ppo", seed, [0.0, 1000.0 + seed, 2000.0, 2500.0, 2900.0, 2999.0], step, True)
+    fake_run(root, "main", "Walker2d-v4", "ppo", 0, [0.0, 5000.0, 0.0, 0.0, 0.0, 0.0], step, done=False)
+
+    out = tmp_path / "site" / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "200"]) == 0
+    text = out.read_text()
+    rows = {
+        tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in text.splitlines() if line.startswith("| ")
+    }
+    cells = lambda key: [c.strip() for c in rows[key].strip("|").split("|")]  # noqa: E731
+    offppo = cells(("Off-Policy PPO", "ours: median [IQR]"))
+    assert offppo[2:] == ["not run", "250 [175, 325] (4/4)", "not run", "not run", "not run", "not run"]
+    assert cells(("Off-Policy PPO", "ours: best 3 of N"))[3] == "200 (N=4)"
+    assert cells(("PPO", "ours: median [IQR]"))[3] == "/ [/, /] (0/4)"
+    assert cells(("PPO", "ours: median [IQR]"))[5] == "(0/4 done; running: seed 0 at 100000/500000)"
+    assert cells(("SAC", "ours: best 3 of N"))[2:] == ["not run"] * 6
+    assert cells(("Off-Policy PPO", "paper (best 3 of 10)"))[2:] == ["340", "210", "70", "220", "310", "2800"]
+    assert "Off-Policy PPO on Hopper (500k steps, seeds 0-3): agree: 200k vs the paper's 210k (x0.95)." in text
+    assert "PPO on Hopper (500k steps, seeds 0-3): agree: neither reaches the threshold." in text
+    assert "- Hopper (seeds 4 vs 4): holds: median 250k vs PPO not reached" in text
+    # Final return IQM over the 4 finished seeds: all end at 3500 (offppo) and 2999 (ppo).
+    assert "3500 [3500, 3500] n=4" in text and "2999 [2999, 2999] n=4" in text
+    # minutes to threshold: offppo seed k reaches it at eval row k + 1, wall (k + 1) minutes -> median 2.5 min
+    assert "to threshold 2.5 (4/4)" in text
+    for name in ("main_curves", "main_kl", "main_curves_offppo_vs_ppo"):
+        assert (out.parent / "figures" / f"{name}.png").stat().st_size > 1000
+        assert f"figures/{name}.png" in text
+    assert "main_ess`: no data yet (not run)" in text
+    # Every seed listed.
+    assert all(f"| Hopper-v4 | offppo | {s} |" in text for s in range(4))
+
+
+def test_report_renders_with_no_results(tmp_path: Path) -> None:
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(tmp_path / "empty"), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.count("not run") >= 24 and "| TD3 | paper (best 3 of 10) | 740 | 380 | 45 | 285 | 455 | 950 |" in text
+
+
+def test_report_reads_real_runner_output(tmp_path: Path) -> None:
+    grid = write_grid(tmp_path, "real", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, n_timesteps=600)
+    results = tmp_path / "results"
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert report.main(["--results", str(results), "--reps", "100", "--threshold-source", "train"]) == 0
+    text = (results / "REPORT.md").read_text()
+    assert "| ppo | 2/2 done |" in text
+    finals = [runner.read_csv_rows(results / f"real/CartPole-v1/ppo/seed_{s}/evals.csv")[-1]["mean_return"] for s in (0, 1)]
+    assert f"| CartPole-v1 | ppo | 0 | 768 | {finals[0]:.1f} |" in text
+    assert np.isfinite(finals).all()
