@@ -282,6 +282,7 @@ def plot_panels(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     panels = []
     for env_id, by_variant in runs_by_env.items():
@@ -307,6 +308,7 @@ def plot_panels(
             ax.axhline(threshold, color="grey", linestyle=":", linewidth=1)
         ax.set_title(env_id)
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
         ax.set_ylabel(ylabel)
         if logy:
             ax.set_yscale("log")

@@ -366,13 +366,15 @@ def test_report_renders_with_no_results(tmp_path: Path) -> None:
     assert text.count("not run") >= 24 and "| TD3 | paper (best 3 of 10) | 740 | 380 | 45 | 285 | 455 | 950 |" in text
 
 
-def test_report_reads_real_runner_output(tmp_path: Path) -> None:
-    grid = write_grid(tmp_path, "real", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, n_timesteps=600)
+def test_report_reads_real_runner_output_of_the_process_pool(tmp_path: Path) -> None:
+    grid = write_grid(
+        tmp_path, "real", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, n_timesteps=600, seeds=[5]
+    )
     results = tmp_path / "results"
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert runner.main([str(grid), "--results", str(results), "--jobs", "2"]) == 0  # spawned worker, one run
     assert report.main(["--results", str(results), "--reps", "100", "--threshold-source", "train"]) == 0
     text = (results / "REPORT.md").read_text()
-    assert "| ppo | 2/2 done |" in text
-    finals = [runner.read_csv_rows(results / f"real/CartPole-v1/ppo/seed_{s}/evals.csv")[-1]["mean_return"] for s in (0, 1)]
-    assert f"| CartPole-v1 | ppo | 0 | 768 | {finals[0]:.1f} |" in text
-    assert np.isfinite(finals).all()
+    assert "| ppo | 1/1 done |" in text
+    final = runner.read_csv_rows(results / "real/CartPole-v1/ppo/seed_5/evals.csv")[-1]["mean_return"]
+    assert f"| CartPole-v1 | ppo | 5 | 768 | {final:.1f} |" in text
+    assert np.isfinite(final)

@@ -1,0 +1,21 @@
+# Smoke test of the whole pipeline on MuJoCo (minutes, not a result): one seed, 20k steps.
+#   python -m benchmarks.runner benchmarks/grids/smoke.yml --results /tmp/smoke && python -m benchmarks.report --results /tmp/smoke
+name: smoke
+description: >-
+  Pipeline check only (20k steps, one seed): PPO, OffPolicyPPO as PPO (one-rollout replay, gae) and
+  OffPolicyPPO with its defaults, paper settings from hyperparams/. Not evidence for or against the paper.
+hyperparams_dir: hyperparams
+envs: [Hopper-v4]
+seeds: [0]
+n_timesteps: 20000
+eval_freq: 5000
+n_eval_episodes: 3
+checkpoint_freq: 5000
+variants:
+  ppo:
+    algo: ppo
+  offppo_as_ppo:
+    algo: offppo
+    overrides: {replay_rollouts: 1, sampling: uniform, segment_length: null, advantage: gae, weight_cap: null}
+  offppo:
+    algo: offppo
