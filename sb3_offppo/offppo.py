@@ -2,7 +2,7 @@
 
 import io
 import pathlib
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th
@@ -29,6 +29,34 @@ from sb3_offppo.objective import (
 from sb3_offppo.vtrace import successor_values, vtrace
 
 SelfOffPolicyPPO = TypeVar("SelfOffPolicyPPO", bound="OffPolicyPPO")
+
+
+class UpdateBatch(NamedTuple):
+    """The update's data ``T_{0:K}``, flattened to ``[N]`` (``N = L * B``), with what was recomputed for it.
+
+    :param observations: ``[N, *obs_shape]`` states ``s_j``.
+    :param actions: stored actions ``a_j`` (long ``[N]`` for Discrete, else ``[N, action_dim]``).
+    :param old_log_prob: ``[N]`` ``log pi_old(a_j|s_j)``.
+    :param old_values: ``[N]`` ``V_w(s_j)`` at the start of the update.
+    :param returns: ``[N]`` V-trace targets ``v_j``.
+    :param advantages: ``[N]`` ``A_j`` (the paper's or the GAE-like form).
+    :param weights: ``[N]`` ``w_j = pi_old/mu`` (capped if ``weight_cap``).
+    :param old_distribution: ``pi_old(.|s_j)`` (torch distribution), for the exact KL after the update.
+    :param log_rhos: ``[L, B]`` ``log(pi_old/mu)`` before any truncation.
+    :param ages: ``[L, B]`` age of each step in rollouts.
+    """
+
+    observations: th.Tensor | TensorDict
+    actions: th.Tensor
+    old_log_prob: th.Tensor
+    old_values: th.Tensor
+    returns: th.Tensor
+    advantages: th.Tensor
+    weights: th.Tensor
+    old_distribution: TorchDistribution
+    log_rhos: th.Tensor
+    ages: th.Tensor
+
 
 SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
@@ -498,19 +526,25 @@ class OffPolicyPPO(OnPolicyAlgorithm):
 
         # Sample T_{0:K} from the replay memory R as contiguous [L, B] segments.
         data = self._sample_update_data()
+        # No grad, current networks: log pi_old, values, V-trace targets, advantages, w.
+        batch = self._recompute_targets(data)
+        # N epochs of minibatches of M on Eq. (12) and the value regression.
+        losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
+        self._log_update(batch, losses, loss, clip_range, clip_range_vf)
+
+    def _recompute_targets(self, data: ReplaySegments) -> UpdateBatch:
+        """Everything the gradient steps need, computed once with the networks as they are now
+        (``pi_old``, ``V_w``) and no grad. Nothing from collection time is reused but ``log mu``."""
         length, n_segments = data.rewards.shape
         n_samples = length * n_segments
         observations = self._flatten_obs(data.observations, n_samples)
         actions = self._prepare_actions(data.actions.reshape(n_samples, -1))
-
-        # With the networks as they are now (pi_old, V_w) and no grad: log pi_old(a|s), V(s),
-        # V of each segment's successor and V(terminal_obs) of truncated steps. Nothing from
-        # collection time is reused but log mu.
         with th.no_grad():
             sb3_distribution = self.policy.get_distribution(observations)
             old_log_prob = sb3_distribution.log_prob(actions)
             # The torch object, not SB3's wrapper: the policy reuses the wrapper for pi_new.
             old_distribution = sb3_distribution.distribution
+            # V(s_t), V of each segment's successor, V(terminal_obs) of truncated steps.
             values = self.policy.predict_values(observations).reshape(length, n_segments)
             bootstrap_values = self.policy.predict_values(data.bootstrap_observations).flatten()
             t_index, b_index = (th.as_tensor(index, device=self.device) for index in data.truncated_index)
@@ -534,47 +568,64 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 rho_bar=self.rho_bar,
                 c_bar=self.c_bar,
             )
-            returns = targets.vs.reshape(n_samples)
-            advantage = targets.paper_advantages if self.advantage == "paper" else targets.gae_advantages
-            advantages = advantage.reshape(n_samples)
-            old_values = values.reshape(n_samples)
+            advantages = targets.paper_advantages if self.advantage == "paper" else targets.gae_advantages
             # w = pi_old/mu, once per update and detached (Eq. 12 = w * PPO-clip).
             weights = importance_weights(old_log_prob, behaviour_log_prob, self.weight_cap)
+        return UpdateBatch(
+            observations=observations,
+            actions=actions,
+            old_log_prob=old_log_prob,
+            old_values=values.reshape(n_samples),
+            returns=targets.vs.reshape(n_samples),
+            advantages=advantages.reshape(n_samples),
+            weights=weights,
+            old_distribution=old_distribution,
+            log_rhos=log_rhos,
+            ages=data.ages,
+        )
 
-        # Per-minibatch statistics stay tensors until the end: no host sync per gradient step.
-        entropy_losses, pg_losses, value_losses, clip_fractions, approx_kls = [], [], [], [], []
+    def _gradient_steps(
+        self, batch: UpdateBatch, clip_range: float, clip_range_vf: float | None
+    ) -> tuple[dict[str, list[th.Tensor]], th.Tensor]:
+        """N epochs over shuffled minibatches of M (Algorithm 1's inner loops), as in SB3 2.9.2
+        ``PPO.train``; what differs: the surrogate carries ``w``, the value targets are V-trace's,
+        and per-minibatch statistics stay tensors (no host sync per step unless ``target_kl``)."""
+        n_samples = batch.returns.shape[0]
+        losses: dict[str, list[th.Tensor]] = {
+            key: [] for key in ("entropy_loss", "policy_gradient_loss", "value_loss", "approx_kl", "clip_fraction")
+        }
         continue_training = True
         loss = th.zeros(())
         for epoch in range(self.n_epochs):
+            losses["approx_kl"] = []  # PPO reports the last epoch's approximate KL
             # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
             # SB3's RolloutBuffer.get, so a one-rollout replay reproduces PPO's minibatches.
             permutation = th.as_tensor(np.random.permutation(n_samples), device=self.device)
             for start in range(0, n_samples, self.batch_size):
                 index = permutation[start : start + self.batch_size]
-                batch_old_log_prob = old_log_prob[index]
+                old_log_prob = batch.old_log_prob[index]
                 values_pred, log_prob, entropy = self.policy.evaluate_actions(
-                    self._index_obs(observations, index),  # type: ignore[arg-type]
-                    actions[index],
+                    self._index_obs(batch.observations, index),  # type: ignore[arg-type]
+                    batch.actions[index],
                 )
                 values_pred = values_pred.flatten()
-                batch_advantages = advantages[index]
+                advantages = batch.advantages[index]
                 # Normalization does not make sense if mini batchsize == 1, see SB3 issue #325
-                if self.normalize_advantage and len(batch_advantages) > 1:
-                    batch_advantages = (batch_advantages - batch_advantages.mean()) / (batch_advantages.std() + 1e-8)
+                if self.normalize_advantage and len(advantages) > 1:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
                 # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-                surrogate = clipped_surrogate(log_prob, batch_old_log_prob, batch_advantages, weights[index], clip_range)
+                surrogate = clipped_surrogate(log_prob, old_log_prob, advantages, batch.weights[index], clip_range)
                 policy_loss = -surrogate.mean()
 
                 if clip_range_vf is None:
                     values_clipped = values_pred
                 else:
                     # Clip the difference to the values at the start of the update, as PPO does.
-                    values_clipped = old_values[index] + th.clamp(
-                        values_pred - old_values[index], -clip_range_vf, clip_range_vf
-                    )
+                    old_values = batch.old_values[index]
+                    values_clipped = old_values + th.clamp(values_pred - old_values, -clip_range_vf, clip_range_vf)
                 # Regress V_w(s) on the V-trace targets (MSE).
-                value_loss = F.mse_loss(returns[index], values_clipped)
+                value_loss = F.mse_loss(batch.returns[index], values_clipped)
 
                 # Entropy loss favours exploration; approximate it when no analytical form exists.
                 entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
@@ -582,14 +633,14 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
 
                 with th.no_grad():
-                    log_ratio = log_prob - batch_old_log_prob
+                    log_ratio = log_prob - old_log_prob
                     # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), for target_kl.
                     approx_kl = th.mean((th.exp(log_ratio) - 1) - log_ratio)
-                    pg_losses.append(policy_loss.detach())
-                    value_losses.append(value_loss.detach())
-                    entropy_losses.append(entropy_loss.detach())
-                    clip_fractions.append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()))
-                    approx_kls.append(approx_kl)
+                    losses["policy_gradient_loss"].append(policy_loss.detach())
+                    losses["value_loss"].append(value_loss.detach())
+                    losses["entropy_loss"].append(entropy_loss.detach())
+                    losses["clip_fraction"].append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()))
+                    losses["approx_kl"].append(approx_kl)
 
                 if self.target_kl is not None and approx_kl.item() > 1.5 * self.target_kl:
                     continue_training = False
@@ -605,50 +656,25 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             self._n_updates += 1
             if not continue_training:
                 break
-
-        self._log_update(
-            observations=observations,
-            old_distribution=old_distribution,
-            weights=weights,
-            log_rhos=log_rhos,
-            ages=data.ages,
-            losses={
-                "entropy_loss": entropy_losses,
-                "policy_gradient_loss": pg_losses,
-                "value_loss": value_losses,
-                "approx_kl": approx_kls,
-                "clip_fraction": clip_fractions,
-            },
-            loss=loss,
-            explained_var=float(explained_variance(old_values.cpu().numpy(), returns.cpu().numpy())),
-            clip_range=clip_range,
-            clip_range_vf=clip_range_vf,
-            n_samples=n_samples,
-        )
+        return losses, loss
 
     def _log_update(
         self,
-        observations: th.Tensor | TensorDict,
-        old_distribution: TorchDistribution,
-        weights: th.Tensor,
-        log_rhos: th.Tensor,
-        ages: th.Tensor,
+        batch: UpdateBatch,
         losses: dict[str, list[th.Tensor]],
         loss: th.Tensor,
-        explained_var: float,
         clip_range: float,
         clip_range_vf: float | None,
-        n_samples: int,
     ) -> None:
         """Log PPO's ``train/*`` keys with PPO's meaning, plus how off-policy the update was."""
         with th.no_grad():
             # Exact KL(pi_old || pi_new) on the update's states, after the update (paper Figure 3).
-            new_distribution = self.policy.get_distribution(observations)
-            kl_old_new = distribution_kl(old_distribution, new_distribution.distribution).mean()
+            new_distribution = self.policy.get_distribution(batch.observations)
+            kl_old_new = distribution_kl(batch.old_distribution, new_distribution.distribution).mean()
+            weights = batch.weights
             quantiles = weight_quantiles(weights)
             stats_tensors = {
-                # PPO logs the mean over the minibatches of the last epoch for approx_kl; here the
-                # mean over all minibatches of the update, like the other losses.
+                # Means over the update's minibatches (approx_kl: over the last epoch's, as PPO).
                 **{key: th.stack(values).mean() for key, values in losses.items() if values},
                 "kl_pi_old_pi_new": kl_old_new,
                 "ess": effective_sample_size(weights),
@@ -656,13 +682,13 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 "weight_q50": quantiles[1],
                 "weight_q95": quantiles[2],
                 "weight_max": weights.max(),
-                "data_age": ages.mean(),
+                "data_age": batch.ages.mean(),
                 # Fraction of steps whose rho_t was truncated: pi_old/mu > rho_bar.
-                "rho_clip_fraction": (log_rhos > np.log(self.rho_bar)).float().mean(),
+                "rho_clip_fraction": (batch.log_rhos > np.log(self.rho_bar)).float().mean(),
             }
         stats = {key: float(value) for key, value in stats_tensors.items()}
-        stats["explained_variance"] = explained_var
-        stats["n_samples"] = float(n_samples)
+        stats["explained_variance"] = float(explained_variance(batch.old_values.cpu().numpy(), batch.returns.cpu().numpy()))
+        stats["n_samples"] = float(batch.returns.shape[0])
         self.last_update_stats = stats
         for key, value in stats.items():
             self.logger.record(f"train/{key}", value)
