@@ -1,0 +1,341 @@
+"""Throughput of OffPolicyPPO against SB3's PPO at identical settings (issue 5).
+
+    python -m benchmarks.throughput                       # everything, about 15 minutes on one core
+    python -m benchmarks.throughput --sections ratio --reps 5
+
+Sections (each written to ``benchmarks/results/throughput/<section>.json`` as it finishes, and
+all of them to ``THROUGHPUT.md``):
+
+- ``ratio``: steps/s of PPO and OffPolicyPPO, interleaved in one process (the order alternates
+  between repetitions) so both see the same machine load; median of the repetitions and the
+  ratio OffPolicyPPO/PPO. Settings: the paper's (1024 steps, batch 32, 10 epochs, 64-64 tanh)
+  and SB3 PPO's defaults (2048 steps, batch 64, 10 epochs, 64-64 tanh), OffPolicyPPO with its
+  default replay (4 rollouts, uniform segments). Each measurement times whole ``learn``
+  iterations (collection and update) after one warm-up iteration.
+- ``breakdown``: where one iteration's time goes, by timing wrappers around the pieces.
+- ``replay_scaling``: time of one update as the replay grows, for the same data per update,
+  and the replay's memory per stored step.
+- ``envs``: OffPolicyPPO steps/s with 1, 2 and 4 envs, DummyVecEnv and SubprocVecEnv.
+
+Timings are wall-clock on whatever machine runs this: compare numbers only within one output.
+"""
+
+import argparse
+import functools
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import stable_baselines3
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+import sb3_offppo
+import sb3_offppo.offppo as offppo_module
+from sb3_offppo import OffPolicyPPO
+
+RESULTS = Path(__file__).resolve().parent / "results" / "throughput"
+NET = dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=th.nn.Tanh)
+SETTINGS: dict[str, dict[str, Any]] = {
+    # The paper's MuJoCo settings (Setup section).
+    "paper": dict(n_steps=1024, batch_size=32, n_epochs=10, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95),
+    # SB3 PPO's constructor defaults (its MlpPolicy is 64-64 tanh too).
+    "sb3_default": dict(n_steps=2048, batch_size=64, n_epochs=10, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95),
+}
+
+
+def make_model(
+    algo: str, env_id: str, settings: str, seed: int, n_envs: int = 1, vec_env_cls: type = DummyVecEnv
+) -> BaseAlgorithm:
+    env = make_vec_env(env_id, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls)
+    cls = PPO if algo == "ppo" else OffPolicyPPO
+    return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings])
+
+
+def steps_per_second(model: BaseAlgorithm, iterations: int) -> float:
+    """Warm up one iteration, then time ``iterations`` learn iterations (collection + update)."""
+    rollout = model.n_steps * model.n_envs  # type: ignore[attr-defined]
+    model.learn(rollout)
+    start = time.perf_counter()
+    model.learn(iterations * rollout, reset_num_timesteps=False)
+    return iterations * rollout / (time.perf_counter() - start)
+
+
+def section_ratio(envs: list[str], reps: int, iterations: int) -> dict[str, Any]:
+    results: dict[str, Any] = {}
+    for env_id in envs:
+        for settings in SETTINGS:
+            samples: dict[str, list[float]] = {"ppo": [], "offppo": []}
+            for rep in range(reps):
+                order = ["ppo", "offppo"] if rep % 2 == 0 else ["offppo", "ppo"]
+                for algo in order:
+                    model = make_model(algo, env_id, settings, seed=rep)
+                    samples[algo].append(steps_per_second(model, iterations))
+                    model.env.close()  # type: ignore[union-attr]
+                print(f"ratio {env_id} {settings} rep {rep}: " + ", ".join(f"{a} {s[-1]:.0f}" for a, s in samples.items()))
+            medians = {algo: statistics.median(values) for algo, values in samples.items()}
+            results[f"{env_id}/{settings}"] = {
+                "samples_steps_per_s": samples,
+                "median_steps_per_s": medians,
+                "ratio_offppo_over_ppo": medians["offppo"] / medians["ppo"],
+                "ratio_per_rep": [o / p for o, p in zip(samples["offppo"], samples["ppo"], strict=True)],
+            }
+    return results
+
+
+BREAKDOWN_ORDER = (
+    "env stepping",
+    "acting and collection loop (policy forward, numpy)",
+    "replay bookkeeping (add)",
+    "rollout buffer add",
+    "GAE",
+    "replay bookkeeping (sample)",
+    "no-grad recompute (forward passes)",
+    "V-trace",
+    "gradient steps",
+    "diagnostics (KL, ESS, quantiles)",
+    "collection total",
+    "update total",
+)
+
+
+class Stopwatch:
+    """Accumulates wall time of wrapped callables by label."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    def wrap(self, label: str, function: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(function)
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                self.seconds[label] += time.perf_counter() - start
+
+        return timed
+
+
+def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
+    """Per-iteration seconds of each piece, for OffPolicyPPO and PPO (paper settings)."""
+    results: dict[str, Any] = {}
+    for algo in ("offppo", "ppo"):
+        model = make_model(algo, env_id, "paper", seed=0)
+        model.learn(model.n_steps)  # type: ignore[attr-defined]  # warm-up
+        watch = Stopwatch()
+        env = model.env
+        assert env is not None
+        env.step = watch.wrap("env stepping", env.step)  # type: ignore[method-assign]
+        model.collect_rollouts = watch.wrap("collection total", model.collect_rollouts)  # type: ignore[attr-defined]
+        model.train = watch.wrap("update total", model.train)  # type: ignore[method-assign]
+        original_vtrace = offppo_module.vtrace
+        if isinstance(model, OffPolicyPPO):
+            model.replay_buffer.add = watch.wrap("replay bookkeeping (add)", model.replay_buffer.add)  # type: ignore[method-assign]
+            model._sample_update_data = watch.wrap("replay bookkeeping (sample)", model._sample_update_data)  # type: ignore[method-assign]
+            model._recompute_targets = watch.wrap("no-grad recompute incl. V-trace", model._recompute_targets)  # type: ignore[method-assign]
+            offppo_module.vtrace = watch.wrap("V-trace", original_vtrace)  # type: ignore[assignment]
+            model._gradient_steps = watch.wrap("gradient steps", model._gradient_steps)  # type: ignore[method-assign]
+            model._log_update = watch.wrap("diagnostics (KL, ESS, quantiles)", model._log_update)  # type: ignore[method-assign]
+        else:
+            buffer = model.rollout_buffer  # type: ignore[attr-defined]
+            buffer.add = watch.wrap("rollout buffer add", buffer.add)
+            buffer.compute_returns_and_advantage = watch.wrap("GAE", buffer.compute_returns_and_advantage)
+        start = time.perf_counter()
+        model.learn(iterations * model.n_steps, reset_num_timesteps=False)  # type: ignore[attr-defined]
+        total = time.perf_counter() - start
+        offppo_module.vtrace = original_vtrace
+        seconds = dict(watch.seconds)
+        collection_other = seconds["collection total"] - seconds["env stepping"]
+        collection_other -= seconds.get("replay bookkeeping (add)", 0.0) + seconds.get("rollout buffer add", 0.0)
+        collection_other -= seconds.get("GAE", 0.0)
+        seconds["acting and collection loop (policy forward, numpy)"] = collection_other
+        if isinstance(model, OffPolicyPPO):
+            seconds["no-grad recompute (forward passes)"] = seconds["no-grad recompute incl. V-trace"] - seconds["V-trace"]
+            del seconds["no-grad recompute incl. V-trace"]
+        results[algo] = {
+            "per_iteration_seconds": {key: value / iterations for key, value in seconds.items()},
+            "steps_per_s": iterations * model.n_steps / total,  # type: ignore[attr-defined]
+        }
+        print(f"breakdown {algo}: {results[algo]['steps_per_s']:.0f} steps/s")
+    return results
+
+
+def replay_nbytes(replay: Any) -> int:
+    arrays = [replay.actions, replay.rewards, replay.behaviour_log_probs, replay.terminated, replay.truncated]
+    observations = replay.observations.values() if isinstance(replay.observations, dict) else [replay.observations]
+    total = sum(a.nbytes for a in arrays) + sum(o.nbytes for o in observations) + replay.rollout_ids.nbytes
+    for terminal in replay.terminal_observations.values():
+        total += sum(v.nbytes for v in terminal.values()) if isinstance(terminal, dict) else terminal.nbytes
+    return total
+
+
+def section_replay_scaling(env_id: str, rollouts: list[int], reps: int) -> dict[str, Any]:
+    """Update time against replay size; each update uses K = n_steps samples (sampling='uniform')."""
+    results: dict[str, Any] = {}
+    for k in rollouts:
+        env = make_vec_env(env_id, n_envs=1, seed=0)
+        model = OffPolicyPPO("MlpPolicy", env, seed=0, policy_kwargs=NET, buffer_size=k * 1024, **SETTINGS["paper"])
+        model.learn(k * 1024)  # fills the replay (and trains k times)
+        times = []
+        for _ in range(reps):
+            start = time.perf_counter()
+            model.train()
+            times.append(time.perf_counter() - start)
+        nbytes = replay_nbytes(model.replay_buffer)
+        results[str(k)] = {
+            "replay_steps": model.replay_buffer.size(),
+            "update_seconds_median": statistics.median(times),
+            "update_seconds": times,
+            "replay_bytes": nbytes,
+            "bytes_per_stored_step": nbytes / (model.replay_buffer.capacity * model.replay_buffer.n_envs),
+        }
+        print(f"replay {k} rollouts: update {statistics.median(times):.3f} s, {nbytes / 1e6:.1f} MB")
+        env.close()
+    return results
+
+
+def section_envs(env_id: str, iterations: int) -> dict[str, Any]:
+    results: dict[str, Any] = {}
+    for vec_env_cls in (DummyVecEnv, SubprocVecEnv):
+        for n_envs in (1, 2, 4):
+            model = make_model("offppo", env_id, "paper", seed=0, n_envs=n_envs, vec_env_cls=vec_env_cls)
+            value = steps_per_second(model, iterations)
+            model.env.close()  # type: ignore[union-attr]
+            results[f"{vec_env_cls.__name__}/{n_envs}"] = value
+            print(f"envs {vec_env_cls.__name__} x{n_envs}: {value:.0f} steps/s")
+    return results
+
+
+def machine_info() -> dict[str, Any]:
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "cpu_count": os.cpu_count(),
+        "torch": th.__version__,
+        "torch_threads": th.get_num_threads(),
+        "stable_baselines3": stable_baselines3.__version__,
+        "sb3_offppo": sb3_offppo.__version__,
+        "numpy": np.__version__,
+    }
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(payload, indent=2))
+    os.replace(tmp, path)
+
+
+def render_markdown(results_dir: Path) -> str:
+    lines = ["# Throughput: OffPolicyPPO against SB3 PPO", ""]
+    for name in ("ratio", "breakdown", "replay_scaling", "envs"):
+        path = results_dir / f"{name}.json"
+        if not path.exists():
+            lines += [f"## {name}", "", "not run", ""]
+            continue
+        payload = json.loads(path.read_text())
+        data, meta = payload["results"], payload["meta"]
+        lines += [
+            f"## {name}",
+            "",
+            f"Command: `{meta['command']}` ({meta['date']}, {meta['machine']['platform']}, "
+            f"{meta['machine']['cpu_count']} CPUs, torch {meta['machine']['torch']} with 1 thread)",
+            "",
+        ]
+        if name == "ratio":
+            lines += [
+                "| env / settings | PPO steps/s (median) | OffPolicyPPO steps/s (median) | ratio | ratio per repetition |",
+                "|---|---|---|---|---|",
+            ]
+            for key, row in data.items():
+                med = row["median_steps_per_s"]
+                per_rep = ", ".join(f"{r:.2f}" for r in row["ratio_per_rep"])
+                lines.append(
+                    f"| {key} | {med['ppo']:.0f} | {med['offppo']:.0f} | {row['ratio_offppo_over_ppo']:.2f} | {per_rep} |"
+                )
+        elif name == "breakdown":
+            lines += [
+                "Seconds per iteration of 1024 steps (paper settings):",
+                "",
+                "| piece | OffPolicyPPO | PPO |",
+                "|---|---|---|",
+            ]
+            keys = [
+                key
+                for key in BREAKDOWN_ORDER
+                if key in data["offppo"]["per_iteration_seconds"] or key in data["ppo"]["per_iteration_seconds"]
+            ]
+            for key in keys:
+                cells = [
+                    f"{data[a]['per_iteration_seconds'][key]:.3f}" if key in data[a]["per_iteration_seconds"] else "-"
+                    for a in ("offppo", "ppo")
+                ]
+                lines.append(f"| {key} | {cells[0]} | {cells[1]} |")
+            lines.append(f"| steps/s | {data['offppo']['steps_per_s']:.0f} | {data['ppo']['steps_per_s']:.0f} |")
+        elif name == "replay_scaling":
+            lines += [
+                "Each update uses 1024 samples (`sampling='uniform'`); the replay holds k rollouts of 1024 steps.",
+                "",
+                "| replay (rollouts) | stored steps | update seconds (median) | replay MB | bytes per stored step |",
+                "|---|---|---|---|---|",
+            ]
+            for k, row in data.items():
+                lines.append(
+                    f"| {k} | {row['replay_steps']} | {row['update_seconds_median']:.3f} | "
+                    f"{row['replay_bytes'] / 1e6:.2f} | {row['bytes_per_stored_step']:.0f} |"
+                )
+        elif name == "envs":
+            lines += ["| vec env / n_envs | OffPolicyPPO steps/s |", "|---|---|"]
+            lines += [f"| {key} | {value:.0f} |" for key, value in data.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sections", default="ratio,breakdown,replay_scaling,envs")
+    parser.add_argument("--envs", default="Hopper-v4,HalfCheetah-v4", help="envs of the ratio section")
+    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--iterations", type=int, default=3, help="timed learn iterations per measurement")
+    parser.add_argument("--rollouts", default="1,2,4,8,16,32", help="replay sizes of replay_scaling, in rollouts")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)
+    meta = {
+        "command": "python -m benchmarks.throughput " + " ".join(sys.argv[1:] if argv is None else argv),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "machine": machine_info(),
+    }
+    envs = args.envs.split(",")
+    for section in args.sections.split(","):
+        if section == "ratio":
+            results = section_ratio(envs, args.reps, args.iterations)
+        elif section == "breakdown":
+            results = section_breakdown(envs[0], args.iterations)
+        elif section == "replay_scaling":
+            results = section_replay_scaling(envs[0], [int(k) for k in args.rollouts.split(",")], args.reps)
+        elif section == "envs":
+            results = section_envs(envs[0], args.iterations)
+        else:
+            raise ValueError(f"unknown section {section!r}")
+        write_json(args.out / f"{section}.json", {"meta": meta, "results": results})
+        (args.out / "THROUGHPUT.md").write_text(render_markdown(args.out))
+    print((args.out / "THROUGHPUT.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
