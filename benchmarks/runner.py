@@ -489,16 +489,6 @@ class Clock:
         }
 
 
-def _distribution_kl(old: Any, new: Any) -> Any:
-    """Per-state KL(old || new) of two torch distributions (summed over independent action dimensions)."""
-    import torch as th
-
-    if isinstance(old, list):  # MultiCategorical
-        return sum(_distribution_kl(o, n) for o, n in zip(old, new, strict=True))
-    kl = th.distributions.kl_divergence(old, new)
-    return kl.sum(dim=-1) if kl.dim() > 1 else kl
-
-
 class RunRecorder:
     """Rows of the three CSV files, kept in memory and rewritten atomically."""
 
@@ -636,9 +626,12 @@ def _make_callback_class() -> type[Any]:
             if self.track_kl and self.kl_old_dist is not None:
                 import torch as th
 
+                from sb3_offppo.objective import distribution_kl
+
                 with th.no_grad():
                     new_dist = self.model.policy.get_distribution(self._to_device(self.kl_states)).distribution
-                    row["kl_pi_old_pi_new"] = float(_distribution_kl(self.kl_old_dist, new_dist).mean())
+                    # The same exact KL that OffPolicyPPO logs, so the two curves are comparable.
+                    row["kl_pi_old_pi_new"] = float(distribution_kl(self.kl_old_dist, new_dist).mean())
                 self.kl_old_dist = None
             self.recorder.rows["updates"].append(row)
             self.last_update_row = self.num_timesteps
