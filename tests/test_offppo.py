@@ -329,3 +329,22 @@ def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
     ).learn(4 * 32)
     expected = {"uniform": 32, "newest_plus_uniform": 64, "all": 96}[sampling]
     assert model.last_update_stats["n_samples"] == expected
+
+
+def test_schedules_and_target_kl() -> None:
+    from stable_baselines3.common.utils import LinearSchedule
+
+    model = OffPolicyPPO(
+        "MlpPolicy",
+        "Pendulum-v1",
+        learning_rate=LinearSchedule(1e-3, 1e-4, 1.0),
+        clip_range=LinearSchedule(0.3, 0.1, 1.0),
+        clip_range_vf=0.5,
+        **SMALL,
+    ).learn(128)
+    assert model.logger.name_to_value["train/clip_range"] < 0.3
+    assert model.logger.name_to_value["train/clip_range_vf"] == 0.5
+    # A tiny KL budget stops each update in its first epoch (PPO's rule: approx_kl > 1.5 target_kl).
+    eager = OffPolicyPPO("MlpPolicy", "Pendulum-v1", learning_rate=1e-2, target_kl=1e-9, **{**SMALL, "n_epochs": 5})
+    eager.learn(128)
+    assert eager._n_updates == 4  # one (interrupted) epoch per update instead of five
