@@ -6,6 +6,9 @@ from typing import Any
 
 import pytest
 import yaml
+
+pytest.importorskip("rl_zoo3", reason="the RL Zoo integration needs the zoo extra: pip install 'sb3-offppo[zoo]'")
+
 from rl_zoo3.utils import ALGOS
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
@@ -36,7 +39,11 @@ def load(name: str) -> dict[str, dict[str, Any]]:
 
 
 def all_entries() -> list[Any]:
-    return [pytest.param(name, entry, id=f"{name}-{entry}") for name in FILES for entry in load(name)]
+    return [
+        pytest.param(name, entry, id=f"{name}-{entry}", marks=[pytest.mark.mujoco] if entry in MUJOCO_ENVS else [])
+        for name in FILES
+        for entry in load(name)
+    ]
 
 
 def build(algo: str, env_id: str, log_folder: Path) -> tuple[BaseAlgorithm, dict[str, Any]]:
@@ -104,6 +111,7 @@ def test_entry_builds_its_model(name: str, entry: str, tmp_path: Path) -> None:
         model.env.close()
 
 
+@pytest.mark.mujoco
 @pytest.mark.parametrize("algo", ["offppo", "ppo"])
 @pytest.mark.parametrize("env_id", ["Hopper-v4", "Humanoid-v5"])
 def test_paper_settings(algo: str, env_id: str, tmp_path: Path) -> None:

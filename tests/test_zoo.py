@@ -14,6 +14,9 @@ import numpy as np
 import optuna
 import pandas as pd
 import pytest
+
+pytest.importorskip("rl_zoo3", reason="the RL Zoo integration needs the zoo extra: pip install 'sb3-offppo[zoo]'")
+
 import rl_zoo3
 import rl_zoo3.train
 import yaml
@@ -220,6 +223,7 @@ def test_train_enjoy_continue_cartpole(tmp_path: Path) -> None:
     assert replay_size(second / "replay_buffer.pkl") == first_replay * 3 // 2
 
 
+@pytest.mark.mujoco
 def test_hopper_with_zoo_flags_and_baseline_comparison(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     logs = tmp_path / "logs"
     common = ["--env", "Hopper-v4", "-n", "1024", "--eval-freq", "512", "--eval-episodes", "2", "--seed", "0"]
