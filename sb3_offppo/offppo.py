@@ -323,11 +323,16 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         """Save the replay memory (pickle), as SB3's off-policy algorithms do."""
         save_to_pkl(path, self.replay_buffer, self.verbose)
 
-    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """Load a replay saved by :meth:`save_replay_buffer`.
 
         The file is checked before anything is replaced: a corrupted or foreign file raises
-        ``ValueError`` and leaves the current replay untouched.
+        ``ValueError`` and leaves the current replay untouched. Where the env does not continue
+        the stored stream, the next collection cuts it (see ``mark_stream_break``).
+
+        :param path: file or stream written by :meth:`save_replay_buffer`
+        :param truncate_last_traj: ignored; SB3's ``OffPolicyAlgorithm`` signature (which the RL
+            Zoo calls), where it concerns HER's episodes only
         """
         try:
             loaded = load_from_pkl(path, self.verbose)

@@ -22,8 +22,6 @@ changes two things:
 """
 
 import inspect
-import io
-import pathlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -70,25 +68,6 @@ def hyperparams_file(algo: str, env_id: str, is_atari: bool = False) -> Path | N
     return None
 
 
-class ZooOffPolicyPPO(OffPolicyPPO):
-    """
-    OffPolicyPPO as the zoo calls it, the class registered as ``ALGOS["offppo"]``.
-
-    The zoo's ``-i`` reloads a replay with ``load_replay_buffer(path, truncate_last_traj=...)``,
-    the signature of SB3's ``OffPolicyAlgorithm``; the flag concerns HER's episodes only.
-    Saved models are plain OffPolicyPPO files: either class loads them.
-    """
-
-    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
-        """
-        Load a replay saved by ``save_replay_buffer``.
-
-        :param path: file or stream written by ``save_replay_buffer``
-        :param truncate_last_traj: ignored (only HER's replay truncates its last episode)
-        """
-        super().load_replay_buffer(path)
-
-
 class ExperimentManager(ZooExperimentManager):
     """
     The zoo's experiment manager, with this package's hyperparameter files as default and the
@@ -124,7 +103,7 @@ def register() -> None:
     ``--algo offppo``, ``-optimize`` samples OffPolicyPPO's knobs, and training reads this
     package's hyperparameter files by default.
     """
-    ALGOS[ALGO_NAME] = ZooOffPolicyPPO
+    ALGOS[ALGO_NAME] = OffPolicyPPO
     HYPERPARAMS_SAMPLER[ALGO_NAME] = sample_offppo_params
     HYPERPARAMS_CONVERTER[ALGO_NAME] = convert_offppo_params
     # The zoo's train() looks the class up in its module namespace when it runs
