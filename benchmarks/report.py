@@ -133,7 +133,7 @@ def load_grids(results_root: Path) -> dict[str, dict[str, Any]]:
 
 def expected_runs(grid: dict[str, Any]) -> list[tuple[str, str, int]]:
     """(env, variant, seed) of every run the grid defines."""
-    out = []
+    out: list[tuple[str, str, int]] = []
     for variant, vdef in grid["variants"].items():
         vdef = vdef or {}
         for env_id in vdef.get("envs", grid["envs"]):
@@ -145,7 +145,9 @@ def expected_runs(grid: dict[str, Any]) -> list[tuple[str, str, int]]:
 # Statistics
 
 
-def time_to_threshold(timesteps: Sequence[float], values: Sequence[float], threshold: float) -> float | None:
+def time_to_threshold(
+    timesteps: Sequence[float] | np.ndarray, values: Sequence[float] | np.ndarray, threshold: float
+) -> float | None:
     """First timestep whose value is >= threshold, or None."""
     for t, v in zip(timesteps, values, strict=True):
         if v >= threshold:
@@ -431,13 +433,13 @@ class ReportBuilder:
             rows.append([name, "paper (best 3 of 10)", *(fmt_k(v * 1000) if v else "/" for v in paper.values())])
             median_row, best_row = [name, "ours: median [IQR]"], [name, "ours: best 3 of N"]
             for task in TASKS:
-                runs = ours.get((algo, task))
-                if not runs:
+                found = ours.get((algo, task))
+                if not found:
                     cell = self._table1_missing(algo, task)
                     median_row.append(cell)
                     best_row.append(cell)
                     continue
-                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in runs])
+                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in found])
                 median_row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
                 best_row.append(f"{fmt_k(s['best3'])} (N={s['n']})")
                 comparisons.append(self._compare(name, task, paper[task], s, budgets[(algo, task)]))
@@ -623,7 +625,9 @@ class ReportBuilder:
         ]
         variants = {v for by in finished.values() for v in by}
         if {"offppo", "ppo"} <= variants:
-            pair = {e: {v: by[v] for v in ("offppo", "ppo") if v in by} for e, by in finished.items()}
+            pair: dict[str, dict[str, list[Run]]] = {
+                e: {v: by[v] for v in ("offppo", "ppo") if v in by} for e, by in finished.items()
+            }
             specs_pair = [("curves_offppo_vs_ppo", "mean_return", lambda r: r.evals, "evaluation return", False, 1, True)]
         else:
             pair, specs_pair = {}, []

@@ -263,6 +263,7 @@ def load_grid(
         for env_id in vdef.get("envs", grid["envs"]):
             if wanted_envs is not None and env_id not in wanted_envs:
                 continue
+            hyperparams: dict[str, Any]
             if hp_name is None:
                 hyperparams, source = {}, "overrides only"
             else:
@@ -578,14 +579,15 @@ def _make_callback_class() -> type[Any]:
             if self.track_kl and self.spec.diag_freq == 0:
                 import torch as th
 
-                obs = self.model.rollout_buffer.observations
+                model: Any = self.model  # an on-policy algorithm with a RolloutBuffer (track_kl)
+                obs = model.rollout_buffer.observations
                 if isinstance(obs, dict):
                     states: Any = {k: th.as_tensor(v.reshape(-1, *v.shape[2:])) for k, v in obs.items()}
                 else:
                     states = th.as_tensor(obs.reshape(-1, *obs.shape[2:]))
                 self.kl_states = states
                 with th.no_grad():
-                    self.kl_old_dist = self.model.policy.get_distribution(self._to_device(states)).distribution
+                    self.kl_old_dist = model.policy.get_distribution(self._to_device(states)).distribution
 
         def _to_device(self, states: Any) -> Any:
             if isinstance(states, dict):
@@ -620,7 +622,7 @@ def _make_callback_class() -> type[Any]:
             row: dict[str, Any] = {"timesteps": self.num_timesteps, "wall_s": round(self.clock.train_s(), 3)}
             for key, value in self.model.logger.name_to_value.items():
                 if key.startswith("train/") and np.isscalar(value):
-                    row[key[len("train/") :]] = float(value)
+                    row[key[len("train/") :]] = float(np.asarray(value))
             row.update({k: float(v) for k, v in (getattr(self.model, "last_update_stats", None) or {}).items()})
             row["n_updates"] = n_updates
             if self.track_kl and self.kl_old_dist is not None:
@@ -629,7 +631,8 @@ def _make_callback_class() -> type[Any]:
                 from sb3_offppo.objective import distribution_kl
 
                 with th.no_grad():
-                    new_dist = self.model.policy.get_distribution(self._to_device(self.kl_states)).distribution
+                    policy: Any = self.model.policy
+                    new_dist = policy.get_distribution(self._to_device(self.kl_states)).distribution
                     # The same exact KL that OffPolicyPPO logs, so the two curves are comparable.
                     row["kl_pi_old_pi_new"] = float(distribution_kl(self.kl_old_dist, new_dist).mean())
                 self.kl_old_dist = None

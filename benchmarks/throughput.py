@@ -37,8 +37,8 @@ import numpy as np
 import stable_baselines3
 import torch as th
 from stable_baselines3 import PPO
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_offppo
@@ -57,15 +57,15 @@ SETTINGS: dict[str, dict[str, Any]] = {
 
 def make_model(
     algo: str, env_id: str, settings: str, seed: int, n_envs: int = 1, vec_env_cls: type = DummyVecEnv
-) -> BaseAlgorithm:
+) -> OnPolicyAlgorithm:
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls)
     cls = PPO if algo == "ppo" else OffPolicyPPO
     return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings])
 
 
-def steps_per_second(model: BaseAlgorithm, iterations: int) -> float:
+def steps_per_second(model: OnPolicyAlgorithm, iterations: int) -> float:
     """Warm up one iteration, then time ``iterations`` learn iterations (collection + update)."""
-    rollout = model.n_steps * model.n_envs  # type: ignore[attr-defined]
+    rollout = model.n_steps * model.n_envs
     model.learn(rollout)
     start = time.perf_counter()
     model.learn(iterations * rollout, reset_num_timesteps=False)
@@ -133,12 +133,12 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
     results: dict[str, Any] = {}
     for algo in ("offppo", "ppo"):
         model = make_model(algo, env_id, "paper", seed=0)
-        model.learn(model.n_steps)  # type: ignore[attr-defined]  # warm-up
+        model.learn(model.n_steps)  # warm-up
         watch = Stopwatch()
         env = model.env
         assert env is not None
         env.step = watch.wrap("env stepping", env.step)  # type: ignore[method-assign]
-        model.collect_rollouts = watch.wrap("collection total", model.collect_rollouts)  # type: ignore[attr-defined]
+        model.collect_rollouts = watch.wrap("collection total", model.collect_rollouts)  # type: ignore[method-assign]
         model.train = watch.wrap("update total", model.train)  # type: ignore[method-assign]
         original_vtrace = offppo_module.vtrace
         if isinstance(model, OffPolicyPPO):
@@ -149,11 +149,13 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
             model._gradient_steps = watch.wrap("gradient steps", model._gradient_steps)  # type: ignore[method-assign]
             model._log_update = watch.wrap("diagnostics (KL, ESS, quantiles)", model._log_update)  # type: ignore[method-assign]
         else:
-            buffer = model.rollout_buffer  # type: ignore[attr-defined]
-            buffer.add = watch.wrap("rollout buffer add", buffer.add)
-            buffer.compute_returns_and_advantage = watch.wrap("GAE", buffer.compute_returns_and_advantage)
+            buffer = model.rollout_buffer
+            buffer.add = watch.wrap("rollout buffer add", buffer.add)  # type: ignore[method-assign]
+            buffer.compute_returns_and_advantage = watch.wrap(  # type: ignore[method-assign]
+                "GAE", buffer.compute_returns_and_advantage
+            )
         start = time.perf_counter()
-        model.learn(iterations * model.n_steps, reset_num_timesteps=False)  # type: ignore[attr-defined]
+        model.learn(iterations * model.n_steps, reset_num_timesteps=False)
         total = time.perf_counter() - start
         offppo_module.vtrace = original_vtrace
         seconds = dict(watch.seconds)
@@ -166,7 +168,7 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
             del seconds["no-grad recompute incl. V-trace"]
         results[algo] = {
             "per_iteration_seconds": {key: value / iterations for key, value in seconds.items()},
-            "steps_per_s": iterations * model.n_steps / total,  # type: ignore[attr-defined]
+            "steps_per_s": iterations * model.n_steps / total,
         }
         print(f"breakdown {algo}: {results[algo]['steps_per_s']:.0f} steps/s")
     return results
