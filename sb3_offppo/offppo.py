@@ -11,7 +11,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, BasePolicy, MultiInputActorCriticPolicy
-from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
@@ -343,6 +343,43 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         self.replay_buffer.check_compatible(loaded)
         loaded.device = self.device
         self.replay_buffer = loaded
+
+    @classmethod
+    def load(
+        cls: type[SelfOffPolicyPPO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfOffPolicyPPO:
+        """SB3's ``load``, after checking that ``path`` holds an OffPolicyPPO model.
+
+        A PPO (or SAC, ...) file would otherwise load with this class's default replay settings,
+        or fail deep inside with a message about something else; a damaged file raises
+        ``ValueError`` too. Arguments are SB3's ``BaseAlgorithm.load``'s.
+        """
+        start = path.tell() if isinstance(path, io.BufferedIOBase) else None
+        try:
+            data, _, _ = load_from_zip_file(path, custom_objects=custom_objects, device="cpu")
+        except Exception as error:
+            raise ValueError(f"could not read an OffPolicyPPO model from {path!r}: {error}") from error
+        missing = [key for key in ("sampling", "rho_bar", "advantage", "_n_rollouts") if key not in (data or {})]
+        if missing:
+            raise ValueError(f"{path!r} was not saved by OffPolicyPPO (it has no {', '.join(missing)})")
+        if isinstance(path, io.BufferedIOBase) and start is not None:
+            path.seek(start)
+        return super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
 
     def _excluded_save_params(self) -> list[str]:
         # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.

@@ -209,10 +209,22 @@ def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
     assert resumed.replay_buffer is before
 
 
-def test_corrupted_model_file_raises(tmp_path: pathlib.Path) -> None:
+def test_corrupted_or_foreign_model_file_raises(tmp_path: pathlib.Path) -> None:
     (tmp_path / "bad.zip").write_bytes(b"PK\x03\x04 broken")
-    with pytest.raises(Exception, match=r"(?i)zip|file"):
+    with pytest.raises(ValueError, match="could not read an OffPolicyPPO model"):
         OffPolicyPPO.load(tmp_path / "bad.zip")
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", "Pendulum-v1", n_steps=32, batch_size=16).save(tmp_path / "ppo.zip")
+    with pytest.raises(ValueError, match="not saved by OffPolicyPPO"):
+        OffPolicyPPO.load(tmp_path / "ppo.zip")
+    # A model saved to a stream loads from that stream.
+    import io
+
+    buffer = io.BytesIO()
+    OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).save(buffer)
+    buffer.seek(0)
+    assert OffPolicyPPO.load(buffer).n_steps == 32
 
 
 def test_same_seed_same_result() -> None:
