@@ -231,6 +231,14 @@ def final_return(run: Run) -> float | None:
     return float(run.evals["mean_return"].iloc[-1])
 
 
+def mean_eval_return(run: Run) -> float | None:
+    """Mean of a run's evaluation returns (equally spaced in steps): the area under its learning curve
+    divided by the budget, a less noisy measure of sample efficiency than the final return alone."""
+    if "mean_return" not in run.evals or run.evals.empty:
+        return None
+    return float(run.evals["mean_return"].mean())
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Figures
 
@@ -530,18 +538,28 @@ class ReportBuilder:
         envs = list(finished)
         lines += [md_table(["variant", *envs], [[v, *(self.status_cell(grid, e, v) for e in envs)] for v in variants]), ""]
         lines += self._final_return_table(finished, variants)
+        lines += self._final_return_table(
+            finished, variants, mean_eval_return, "Mean evaluation return over training (area under the curve / budget)"
+        )
         lines += self._threshold_and_wallclock(finished, variants)
         lines += self._per_seed(finished, variants)
         lines += self._figures(grid, finished)
         return lines
 
-    def _final_return_table(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
-        lines = ["### Final return: IQM [95% bootstrap CI] (finished seeds)", ""]
+    def _final_return_table(
+        self,
+        finished: dict[str, dict[str, list[Run]]],
+        variants: list[str],
+        score: Callable[[Run], float | None] | None = None,
+        title: str = "Final return",
+    ) -> list[str]:
+        score = score or final_return
+        lines = [f"### {title}: IQM [95% bootstrap CI] (finished seeds)", ""]
         cells: dict[tuple[str, str], str] = {}
         for env_id, by_variant in finished.items():
             scores = {}
             for variant, runs in by_variant.items():
-                values = [v for v in (final_return(r) for r in runs) if v is not None]
+                values = [v for v in (score(r) for r in runs) if v is not None]
                 if values:
                     scores[variant] = np.array(values, dtype=float)[:, None]
             for variant, (iqm, lo, hi) in iqm_with_ci(scores, self.reps).items():

@@ -349,6 +349,9 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     assert "- Hopper (seeds 4 vs 4): holds: median 250k vs PPO not reached" in text
     # Final return IQM over the 4 finished seeds: all end at 3500 (offppo) and 2999 (ppo).
     assert "3500 [3500, 3500] n=4" in text and "2999 [2999, 2999] n=4" in text
+    # Mean evaluation return of offppo seed k: (3000 + 3500 (4 - k)) / 6 = 2833, 2250, 1667, 1083;
+    # its IQM (25% trimmed each side) is the mean of the middle two, 1958.
+    assert "1958 [" in text
     # minutes to threshold: offppo seed k reaches it at eval row k + 1, wall (k + 1) minutes -> median 2.5 min
     assert "to threshold 2.5 (4/4)" in text
     for name in ("main_curves", "main_kl", "main_curves_offppo_vs_ppo"):
