@@ -439,8 +439,14 @@ def collect_versions() -> dict[str, Any]:
     return versions
 
 
-def command_line() -> str:
-    """The command as typed (``python -m benchmarks.runner ...``), with the interpreter's full path."""
+def command_line(argv: Sequence[str] | None = None) -> str:
+    """The command as typed (``python -m benchmarks.runner ...``), with the interpreter's full path.
+
+    :param argv: the arguments given to :func:`main`, when called from Python (a test, a notebook),
+        where the process's own command line is someone else's.
+    """
+    if argv is not None:
+        return shlex.join([sys.executable, "-m", "benchmarks.runner", *argv])
     return shlex.join([sys.executable, *sys.orig_argv[1:]])
 
 
@@ -916,11 +922,12 @@ def run_grid_local(
     jobs: int,
     deadline: float | None = None,
     keep_checkpoint: bool = False,
+    command: str | None = None,
 ) -> list[str]:
     """Run specs ``jobs`` at a time, each in its own process with one torch thread; failures are reported, not fatal."""
     pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
     statuses = [f"{s.run_dir}: already done" for s in specs if s not in pending]
-    command = command_line()
+    command = command or command_line()
     if jobs <= 1:
         for spec in pending:
             statuses.append(_guarded(run_one, spec, results_root, deadline, keep_checkpoint, command))
@@ -968,6 +975,7 @@ def run_grid_ray(
     address: str | None,
     deadline: float | None = None,
     keep_checkpoint: bool = False,
+    command: str | None = None,
 ) -> list[str]:
     """The same ``run_one`` as Ray tasks of one CPU each. ``results_root`` must be on a filesystem all nodes share."""
     import ray
@@ -978,7 +986,7 @@ def run_grid_ray(
         runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}},
     )
     remote_run = ray.remote(num_cpus=1, max_retries=2)(run_one)
-    command = command_line()
+    command = command or command_line()
     pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
     statuses = [f"{s.run_dir}: already done" for s in specs if s not in pending]
     refs = {remote_run.remote(s.to_dict(), str(results_root), deadline, keep_checkpoint, command): s for s in pending}
@@ -1008,6 +1016,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep checkpoint/ (model + replay) of done runs")
     parser.add_argument("--list", action="store_true", help="print the runs and their status, train nothing")
     args = parser.parse_args(argv)
+    command = command_line(argv)
 
     specs: list[RunSpec] = []
     grids: list[tuple[dict[str, Any], Path]] = []
@@ -1034,9 +1043,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         save_grid_copy(grid, grid_path, args.results)
     deadline = time.time() + 60 * args.stop_after_minutes if args.stop_after_minutes is not None else None
     if args.backend == "ray":
-        statuses = run_grid_ray(specs, args.results, args.ray_address, deadline, args.keep_checkpoints)
+        statuses = run_grid_ray(specs, args.results, args.ray_address, deadline, args.keep_checkpoints, command)
     else:
-        statuses = run_grid_local(specs, args.results, args.jobs, deadline, args.keep_checkpoints)
+        statuses = run_grid_local(specs, args.results, args.jobs, deadline, args.keep_checkpoints, command)
     failed = [s for s in statuses if "FAILED" in s]
     print(f"{len(statuses)} runs: {sum('done' in s for s in statuses)} done, {len(failed)} failed")
     return 1 if failed else 0
