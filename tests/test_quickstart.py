@@ -1,0 +1,19 @@
+"""The README's main job (``make demo``) trains, saves a loadable model and writes its plot."""
+
+from pathlib import Path
+
+import numpy as np
+
+from sb3_offppo import OffPolicyPPO
+from sb3_offppo.quickstart import main
+
+
+def test_quickstart_saves_model_and_learning_curve(tmp_path: Path) -> None:
+    plot = main(["--env", "Pendulum-v1", "--timesteps", "2048", "--out", str(tmp_path)])
+    assert plot == tmp_path / "learning_curve_Pendulum-v1.png"
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 10_000
+    model = OffPolicyPPO.load(tmp_path / "offppo_Pendulum-v1.zip")
+    assert model.num_timesteps == 2048 and model.n_steps == 1024 and model.batch_size == 32
+    action, _ = model.predict(np.zeros(3, dtype=np.float32), deterministic=True)
+    assert action.shape == (1,)
+    assert (tmp_path / "0.monitor.csv").read_text().count("\n") >= 2 + 2048 // 200 - 1  # header lines + episodes
