@@ -351,7 +351,9 @@ def preprocess_hyperparams(spec: RunSpec) -> tuple[dict[str, Any], EnvSettings]:
     if replay_rollouts is not None:
         if spec.algo != "offppo":
             raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
-        hp["buffer_size"] = int(replay_rollouts) * int(hp.get("n_steps", 2048)) * settings.n_envs
+        from sb3_offppo.zoo_sampler import replay_buffer_size
+
+        hp["buffer_size"] = replay_buffer_size(replay_rollouts, hp.get("n_steps"), settings.n_envs)
 
     hp = ExperimentManager._preprocess_schedules(hp)
     if isinstance(hp.get("train_freq"), list):

@@ -21,7 +21,6 @@ changes two things:
 ``python -m sb3_offppo.train``/``python -m sb3_offppo.enjoy``.
 """
 
-import inspect
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -85,14 +84,10 @@ class ExperimentManager(ZooExperimentManager):
         hyperparams, env_wrapper, callbacks, vec_env_wrapper = super()._preprocess_hyperparams(hyperparams)
         # self.n_envs is known from here on; OffPolicyPPO counts buffer_size over all envs
         if self.algo == ALGO_NAME and "replay_rollouts" in hyperparams:
-            n_steps = hyperparams.get("n_steps", _default_n_steps())
-            hyperparams["buffer_size"] = replay_buffer_size(hyperparams.pop("replay_rollouts"), n_steps, self.n_envs)
+            hyperparams["buffer_size"] = replay_buffer_size(
+                hyperparams.pop("replay_rollouts"), hyperparams.get("n_steps"), self.n_envs
+            )
         return hyperparams, env_wrapper, callbacks, vec_env_wrapper
-
-
-def _default_n_steps() -> int:
-    """OffPolicyPPO's default ``n_steps``, read from its signature."""
-    return int(inspect.signature(OffPolicyPPO.__init__).parameters["n_steps"].default)
 
 
 def register() -> None:

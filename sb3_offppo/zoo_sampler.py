@@ -19,9 +19,12 @@ and ``n_envs``. The sampler knows both and returns ``buffer_size``; the converte
 ``buffer_size = replay_rollouts * n_steps * n_envs`` once the env count is known.
 """
 
+import inspect
 from typing import Any
 
 import optuna
+
+from sb3_offppo.offppo import OffPolicyPPO
 
 # Choices, kept as module constants so tests and users can see the search space.
 N_STEPS_POW = (8, 11)  # K = 2**8 = 256 ... 2**11 = 2048 steps per env and rollout; paper: 1024
@@ -50,17 +53,19 @@ def convert_offppo_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return hyperparams
 
 
-def replay_buffer_size(replay_rollouts: int, n_steps: int, n_envs: int) -> int:
+def replay_buffer_size(replay_rollouts: int, n_steps: int | None, n_envs: int) -> int:
     """
     OffPolicyPPO's ``buffer_size`` (transitions summed over envs) for a capacity in rollouts.
 
     :param replay_rollouts: how many rollouts of ``n_steps`` steps per env the replay keeps
-    :param n_steps: rollout length per env (the paper's K)
+    :param n_steps: rollout length per env (the paper's K); ``None``: OffPolicyPPO's default
     :param n_envs: number of parallel envs
     :return: ``replay_rollouts * n_steps * n_envs``
     """
     if int(replay_rollouts) < 1:
         raise ValueError(f"replay_rollouts must be an integer >= 1, got {replay_rollouts!r}")
+    if n_steps is None:
+        n_steps = inspect.signature(OffPolicyPPO.__init__).parameters["n_steps"].default
     return int(replay_rollouts) * int(n_steps) * int(n_envs)
 
 
