@@ -58,7 +58,7 @@ class UpdateBatch(NamedTuple):
     ages: th.Tensor
 
 
-SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
+SAMPLING_MODES = ("all", "uniform", "newest_plus_uniform")
 ADVANTAGE_MODES = ("paper", "gae")
 
 
@@ -117,11 +117,15 @@ class OffPolicyPPO(OnPolicyAlgorithm):
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
         ``None``: 4 rollouts.
-    :param sampling: Which data ``T_{0:K}`` an update uses: ``"uniform"`` (``n_steps / segment_length``
-        segments per env drawn uniformly from the replay: ``K = n_steps * n_envs`` samples),
-        ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn steps: ``2K``),
-        or ``"all"`` (everything stored, as GePPO does; the update grows with the replay).
-    :param segment_length: Length of the V-trace segments (``None``: ``n_steps``); must divide ``n_steps``.
+    :param sampling: Which data ``T_{0:K}`` an update uses: ``"all"`` (everything stored, as GePPO
+        does: up to ``buffer_size`` samples, so up to ``buffer_size / (n_steps * n_envs)`` times PPO's
+        gradient steps per update), ``"uniform"`` (``n_steps / segment_length`` segments per env drawn
+        uniformly from the replay: ``K = n_steps * n_envs`` samples, the literal reading of
+        Algorithm 1), or ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn
+        steps: ``2K``). The paper does not say; ``"all"`` is the default because it won the ablation
+        ``benchmarks/grids/ablations_short.yml`` (see ``benchmarks/results/REPORT.md``).
+    :param segment_length: Length of the V-trace segments for ``"uniform"`` and ``"newest_plus_uniform"``
+        (``None``: ``n_steps``); must divide ``n_steps``. ``"all"`` traces each env's whole column.
     :param rho_bar: ``rho_bar``, truncation of ``rho_t = min(rho_bar, pi_old/mu)`` (paper: 1)
     :param c_bar: ``c_bar``, truncation of ``c_t = lambda * min(c_bar, pi_old/mu)`` (paper: 1)
     :param weight_cap: Optional ``w_bar``: the surrogate uses ``min(w, w_bar)`` (``None``: the
@@ -167,7 +171,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         sde_sample_freq: int = -1,
         target_kl: float | None = None,
         buffer_size: int | None = None,
-        sampling: str = "uniform",
+        sampling: str = "all",
         segment_length: int | None = None,
         rho_bar: float = 1.0,
         c_bar: float = 1.0,
