@@ -9,8 +9,10 @@ all of them to ``THROUGHPUT.md``):
 - ``ratio``: steps/s of PPO and OffPolicyPPO, interleaved in one process (the order alternates
   between repetitions) so both see the same machine load; median of the repetitions and the
   ratio OffPolicyPPO/PPO. Settings: the paper's (1024 steps, batch 32, 10 epochs, 64-64 tanh)
-  and SB3 PPO's defaults (2048 steps, batch 64, 10 epochs, 64-64 tanh), OffPolicyPPO with its
-  default replay (4 rollouts, uniform segments). Each measurement times whole ``learn``
+  and SB3 PPO's defaults (2048 steps, batch 64, 10 epochs, 64-64 tanh); OffPolicyPPO with a
+  4-rollout replay, once with ``sampling='uniform'`` (K samples per update: PPO's gradient work,
+  so the ratio is the overhead) and once with its default ``sampling='all'`` (up to 4K samples per
+  update). Each measurement times whole ``learn``
   iterations (collection and update) after one warm-up iteration.
 - ``breakdown``: where one iteration's time goes, by timing wrappers around the pieces.
 - ``replay_scaling``: time of one update as the replay grows, for the same data per update,
@@ -55,12 +57,22 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
+# What is compared. "offppo" draws K = n_steps * n_envs samples per update, so it does exactly PPO's
+# gradient work: the fair measure of the overhead. "offppo_all" is the default (sampling="all"), whose
+# updates use the whole replay (up to 4K samples: up to 4 times the gradient steps).
+ALGOS: dict[str, tuple[type[OnPolicyAlgorithm], dict[str, Any]]] = {
+    "ppo": (PPO, {}),
+    "offppo": (OffPolicyPPO, {"sampling": "uniform"}),
+    "offppo_all": (OffPolicyPPO, {}),
+}
+
+
 def make_model(
     algo: str, env_id: str, settings: str, seed: int, n_envs: int = 1, vec_env_cls: type = DummyVecEnv
 ) -> OnPolicyAlgorithm:
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls)
-    cls = PPO if algo == "ppo" else OffPolicyPPO
-    return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings])
+    cls, algo_kwargs = ALGOS[algo]
+    return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings], **algo_kwargs)
 
 
 def steps_per_second(model: OnPolicyAlgorithm, iterations: int) -> float:
@@ -76,9 +88,10 @@ def section_ratio(envs: list[str], reps: int, iterations: int) -> dict[str, Any]
     results: dict[str, Any] = {}
     for env_id in envs:
         for settings in SETTINGS:
-            samples: dict[str, list[float]] = {"ppo": [], "offppo": []}
+            samples: dict[str, list[float]] = {algo: [] for algo in ALGOS}
             for rep in range(reps):
-                order = ["ppo", "offppo"] if rep % 2 == 0 else ["offppo", "ppo"]
+                names = list(ALGOS)
+                order = names[rep % len(names) :] + names[: rep % len(names)]  # each goes first in turn
                 for algo in order:
                     model = make_model(algo, env_id, settings, seed=rep)
                     samples[algo].append(steps_per_second(model, iterations))
@@ -90,6 +103,7 @@ def section_ratio(envs: list[str], reps: int, iterations: int) -> dict[str, Any]
                 "median_steps_per_s": medians,
                 "ratio_offppo_over_ppo": medians["offppo"] / medians["ppo"],
                 "ratio_per_rep": [o / p for o, p in zip(samples["offppo"], samples["ppo"], strict=True)],
+                "ratio_offppo_all_over_ppo": medians["offppo_all"] / medians["ppo"],
             }
     return results
 
@@ -188,7 +202,9 @@ def section_replay_scaling(env_id: str, rollouts: list[int], reps: int) -> dict[
     results: dict[str, Any] = {}
     for k in rollouts:
         env = make_vec_env(env_id, n_envs=1, seed=0)
-        model = OffPolicyPPO("MlpPolicy", env, seed=0, policy_kwargs=NET, buffer_size=k * 1024, **SETTINGS["paper"])
+        model = OffPolicyPPO(
+            "MlpPolicy", env, seed=0, policy_kwargs=NET, buffer_size=k * 1024, sampling="uniform", **SETTINGS["paper"]
+        )
         model.learn(k * 1024)  # fills the replay (and trains k times)
         times = []
         for _ in range(reps):
@@ -259,18 +275,24 @@ def render_markdown(results_dir: Path) -> str:
         ]
         if name == "ratio":
             lines += [
-                "| env / settings | PPO steps/s (median) | OffPolicyPPO steps/s (median) | ratio | ratio per repetition |",
-                "|---|---|---|---|---|",
+                "OffPolicyPPO with `sampling='uniform'` does PPO's gradient work (K samples per update): its ratio is the "
+                "overhead. The default `sampling='all'` updates on the whole replay (up to 4K samples), so it pays up to "
+                "4 times the gradient steps for its sample efficiency. Medians over the repetitions.",
+                "",
+                "| env / settings | PPO steps/s | OffPolicyPPO (uniform) steps/s | ratio | ratio per repetition "
+                "| OffPolicyPPO default (all) steps/s | ratio |",
+                "|---|---|---|---|---|---|---|",
             ]
             for key, row in data.items():
                 med = row["median_steps_per_s"]
                 per_rep = ", ".join(f"{r:.2f}" for r in row["ratio_per_rep"])
                 lines.append(
-                    f"| {key} | {med['ppo']:.0f} | {med['offppo']:.0f} | {row['ratio_offppo_over_ppo']:.2f} | {per_rep} |"
+                    f"| {key} | {med['ppo']:.0f} | {med['offppo']:.0f} | {row['ratio_offppo_over_ppo']:.2f} | {per_rep} "
+                    f"| {med['offppo_all']:.0f} | {row['ratio_offppo_all_over_ppo']:.2f} |"
                 )
         elif name == "breakdown":
             lines += [
-                "Seconds per iteration of 1024 steps (paper settings):",
+                "Seconds per iteration of 1024 steps (paper settings; OffPolicyPPO with `sampling='uniform'`):",
                 "",
                 "| piece | OffPolicyPPO | PPO |",
                 "|---|---|---|",
@@ -300,7 +322,12 @@ def render_markdown(results_dir: Path) -> str:
                     f"{row['replay_bytes'] / 1e6:.2f} | {row['bytes_per_stored_step']:.0f} |"
                 )
         elif name == "envs":
-            lines += ["| vec env / n_envs | OffPolicyPPO steps/s |", "|---|---|"]
+            lines += [
+                "OffPolicyPPO with `sampling='uniform'`, paper settings, `n_steps=1024` per env.",
+                "",
+                "| vec env / n_envs | OffPolicyPPO steps/s |",
+                "|---|---|",
+            ]
             lines += [f"| {key} | {value:.0f} |" for key, value in data.items()]
         lines.append("")
     return "\n".join(lines)
