@@ -1,0 +1,25 @@
+# sanity.yml at one session's budget: HalfCheetah-v4, 100k steps, seeds 0-2 (Hopper-v4's pair is in
+# ablations_short.yml: offppo_replay1 is not the as-PPO variant, ppo is). Full grid: sanity.yml.
+#   python -m benchmarks.runner benchmarks/grids/sanity_short.yml --jobs 2
+# Sanity check (issue 4, run 1): OffPolicyPPO whose replay holds exactly one rollout, drawn whole,
+# with the GAE advantage, is PPO (DESIGN.md section 2: w == 1). Its curves must match SB3 PPO with
+# the same settings within seed noise before any compute goes to the other grids.
+#   python -m benchmarks.runner benchmarks/grids/sanity.yml --jobs 2
+name: sanity_short
+description: >-
+  OffPolicyPPO with a one-rollout replay (replay_rollouts 1, sampling uniform, segment_length = n_steps,
+  advantage gae) against SB3 PPO, both with the paper's settings from hyperparams/{offppo,ppo}.yml.
+  The two should give the same curves within seed noise.
+hyperparams_dir: hyperparams
+envs: [HalfCheetah-v4]
+seeds: [0, 1, 2]
+n_timesteps: 100000
+eval_freq: 10000
+n_eval_episodes: 5
+checkpoint_freq: 25000
+variants:
+  ppo:
+    algo: ppo
+  offppo_as_ppo:
+    algo: offppo
+    overrides: {replay_rollouts: 1, sampling: uniform, segment_length: null, advantage: gae, weight_cap: null}
