@@ -10,9 +10,9 @@ all of them to ``THROUGHPUT.md``):
   between repetitions) so both see the same machine load; median of the repetitions and the
   ratio OffPolicyPPO/PPO. Settings: the paper's (1024 steps, batch 32, 10 epochs, 64-64 tanh)
   and SB3 PPO's defaults (2048 steps, batch 64, 10 epochs, 64-64 tanh); OffPolicyPPO with a
-  4-rollout replay, once with ``sampling='uniform'`` (K samples per update: PPO's gradient work,
-  so the ratio is the overhead) and once with its default ``sampling='all'`` (up to 4K samples per
-  update). Each measurement times whole ``learn``
+  4-rollout replay, once with ``sampling='uniform'`` (K samples per update, the default: PPO's
+  gradient work, so the ratio is the overhead) and once with ``sampling='all'`` (up to 4K samples
+  per update). Each measurement times whole ``learn``
   iterations (collection and update) after one warm-up iteration.
 - ``breakdown``: where one iteration's time goes, by timing wrappers around the pieces.
 - ``replay_scaling``: time of one update as the replay grows, for the same data per update,
@@ -57,13 +57,15 @@ SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
-# What is compared. "offppo" draws K = n_steps * n_envs samples per update, so it does exactly PPO's
-# gradient work: the fair measure of the overhead. "offppo_all" is the default (sampling="all"), whose
-# updates use the whole replay (up to 4K samples: up to 4 times the gradient steps).
+# What is compared, each OffPolicyPPO with a replay of REPLAY_ROLLOUTS rollouts. "offppo" draws
+# K = n_steps * n_envs samples per update (the default sampling), so it does exactly PPO's gradient
+# work: the fair measure of the overhead. "offppo_all" (sampling="all") updates on the whole replay
+# (up to 4K samples: up to 4 times the gradient steps).
+REPLAY_ROLLOUTS = 4
 ALGOS: dict[str, tuple[type[OnPolicyAlgorithm], dict[str, Any]]] = {
     "ppo": (PPO, {}),
     "offppo": (OffPolicyPPO, {"sampling": "uniform"}),
-    "offppo_all": (OffPolicyPPO, {}),
+    "offppo_all": (OffPolicyPPO, {"sampling": "all"}),
 }
 
 
@@ -72,6 +74,8 @@ def make_model(
 ) -> OnPolicyAlgorithm:
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, vec_env_cls=vec_env_cls)
     cls, algo_kwargs = ALGOS[algo]
+    if cls is OffPolicyPPO:
+        algo_kwargs = {**algo_kwargs, "buffer_size": REPLAY_ROLLOUTS * SETTINGS[settings]["n_steps"] * n_envs}
     return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings], **algo_kwargs)
 
 
@@ -276,11 +280,11 @@ def render_markdown(results_dir: Path) -> str:
         if name == "ratio":
             lines += [
                 "OffPolicyPPO with `sampling='uniform'` does PPO's gradient work (K samples per update): its ratio is the "
-                "overhead. The default `sampling='all'` updates on the whole replay (up to 4K samples), so it pays up to "
-                "4 times the gradient steps for its sample efficiency. Medians over the repetitions.",
+                "overhead. `sampling='all'` updates on the whole replay (up to 4K samples), so it pays up to "
+                "4 times the gradient steps. Both with a 4-rollout replay. Medians over the repetitions.",
                 "",
                 "| env / settings | PPO steps/s | OffPolicyPPO (uniform) steps/s | ratio | ratio per repetition "
-                "| OffPolicyPPO default (all) steps/s | ratio |",
+                "| OffPolicyPPO (all) steps/s | ratio |",
                 "|---|---|---|---|---|---|---|",
             ]
             for key, row in data.items():

@@ -58,7 +58,7 @@ class UpdateBatch(NamedTuple):
     ages: th.Tensor
 
 
-SAMPLING_MODES = ("all", "uniform", "newest_plus_uniform")
+SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
 
 
@@ -116,14 +116,14 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         ``pi_old`` and ``pi`` exceeds ``1.5 * target_kl``, as PPO does (``None``: no limit)
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
-        ``None``: 4 rollouts.
-    :param sampling: Which data ``T_{0:K}`` an update uses: ``"all"`` (everything stored, as GePPO
-        does: up to ``buffer_size`` samples, so up to ``buffer_size / (n_steps * n_envs)`` times PPO's
-        gradient steps per update), ``"uniform"`` (``n_steps / segment_length`` segments per env drawn
-        uniformly from the replay: ``K = n_steps * n_envs`` samples, the literal reading of
-        Algorithm 1), or ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn
-        steps: ``2K``). The paper does not say; ``"all"`` is the default because it won the ablation
-        ``benchmarks/grids/ablations_short.yml`` (see ``benchmarks/results/REPORT.md``).
+        ``None``: 2 rollouts.
+    :param sampling: Which data ``T_{0:K}`` an update uses: ``"uniform"`` (``n_steps / segment_length``
+        segments per env drawn uniformly from the replay: ``K = n_steps * n_envs`` samples, as
+        Algorithm 1 has it), ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly
+        drawn steps: ``2K``), or ``"all"`` (everything stored, as GePPO does: up to
+        ``buffer_size / (n_steps * n_envs)`` times PPO's gradient steps per update). ``"all"`` learned
+        fastest over 100k steps of Hopper-v4 but diverged (KL per update growing to NaN) at 320k in a
+        1M-step run, so the default keeps the paper's K samples per update (README, "Defaults").
     :param segment_length: Length of the V-trace segments for ``"uniform"`` and ``"newest_plus_uniform"``
         (``None``: ``n_steps``); must divide ``n_steps``. ``"all"`` traces each env's whole column.
     :param rho_bar: ``rho_bar``, truncation of ``rho_t = min(rho_bar, pi_old/mu)`` (paper: 1)
@@ -171,7 +171,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         sde_sample_freq: int = -1,
         target_kl: float | None = None,
         buffer_size: int | None = None,
-        sampling: str = "all",
+        sampling: str = "uniform",
         segment_length: int | None = None,
         rho_bar: float = 1.0,
         c_bar: float = 1.0,
@@ -313,7 +313,8 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
 
     def _make_replay_buffer(self) -> BehaviourReplayBuffer:
-        capacity = self.buffer_size if self.buffer_size is not None else 4 * self.n_steps * self.n_envs
+        # 2 rollouts: the best K-samples-per-update replay size of benchmarks/grids/ablations_short.yml.
+        capacity = self.buffer_size if self.buffer_size is not None else 2 * self.n_steps * self.n_envs
         return BehaviourReplayBuffer(
             capacity, self.observation_space, self.action_space, device=self.device, n_envs=self.n_envs
         )

@@ -1,7 +1,8 @@
 """Learning checks: a broken OffPolicyPPO does not reach these returns in these budgets.
 
 Random policies score about 22 on CartPole-v1 and about -1200 on Pendulum-v1. Every seed must
-pass, and the off-policy machinery is in play: the replay holds 4 rollouts (the default).
+pass, and the off-policy machinery is in play: the replay holds 2 rollouts (the default) and the
+updates draw older data too.
 Whether reuse helps is a benchmark question (benchmarks/), not a test.
 """
 
@@ -23,7 +24,8 @@ def test_cartpole_learns(seed: int) -> None:
         "MlpPolicy", env, n_steps=32, batch_size=256, n_epochs=20, gamma=0.98, gae_lambda=0.8, learning_rate=1e-3, seed=seed
     )
     model.learn(25_000)
-    assert model.last_update_stats["data_age"] > 0.5
+    # Segments start uniformly in a 2-rollout replay: the last update used data older than the newest rollout.
+    assert model.last_update_stats["data_age"] > 0
     mean_return, _ = evaluate_policy(model, make_vec_env("CartPole-v1", n_envs=1, seed=100 + seed), n_eval_episodes=10)
     assert mean_return >= 200, f"seed {seed}: mean return {mean_return}"
 

@@ -86,7 +86,7 @@ def test_image_and_dict_observations() -> None:
 @pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
 def test_several_envs(vec_env_cls: type) -> None:
     env = make_vec_env("CartPole-v1", n_envs=2, seed=0, vec_env_cls=vec_env_cls)
-    model = OffPolicyPPO("MlpPolicy", env, **SMALL).learn(3 * 2 * 32)
+    model = OffPolicyPPO("MlpPolicy", env, buffer_size=4 * 2 * 32, **SMALL).learn(3 * 2 * 32)
     assert model.num_timesteps == 192
     assert model.replay_buffer.size() == 96 and model.replay_buffer.n_envs == 2
     env.close()
@@ -182,7 +182,7 @@ def test_save_load_parity(tmp_path: pathlib.Path) -> None:
 
 
 def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
-    model = OffPolicyPPO("MlpPolicy", "CartPole-v1", **SMALL).learn(96)
+    model = OffPolicyPPO("MlpPolicy", "CartPole-v1", buffer_size=4 * 32, **SMALL).learn(96)
     model.save_replay_buffer(tmp_path / "replay.pkl")
     model.save(tmp_path / "model.zip")
 

@@ -36,7 +36,9 @@ from sb3_offppo.zoo_sampler import convert_offppo_params, sample_offppo_params
 REPO = Path(__file__).resolve().parents[1]
 ZOO_HYPERPARAMS = Path(rl_zoo3.__file__).parent / "hyperparams"
 # Tiny runs: one or two rollouts of n_steps per env
-CARTPOLE = ["--env", "CartPole-v1", "-params", "n_envs:2", "n_steps:128", "batch_size:64"]
+CARTPOLE_DEFAULT_REPLAY = ["--env", "CartPole-v1", "-params", "n_envs:2", "n_steps:128", "batch_size:64"]
+# A replay of 4 rollouts, so that a continued run shows the carried-over replay growing.
+CARTPOLE = [*CARTPOLE_DEFAULT_REPLAY, "replay_rollouts:4"]
 
 
 def run(command: Sequence[str | Path], cwd: Path, timeout: float = 240, pythonpath: Path = REPO) -> str:
@@ -180,7 +182,7 @@ def test_unknown_yaml_key_is_zoo_error(tmp_path: Path) -> None:
 )
 def test_invalid_yaml_value_is_offppo_value_error(value: str, name: str, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=name):
-        train_main([*CARTPOLE, value, "-n", "10", "-f", str(tmp_path)])
+        train_main([*CARTPOLE_DEFAULT_REPLAY, value, "-n", "10", "-f", str(tmp_path)])
 
 
 # ---------------------------------------------------------------- end to end (subprocesses)

@@ -7,7 +7,7 @@
 name: main
 paper_table: true
 description: >-
-  OffPolicyPPO (hyperparams/offppo.yml; replay of 4 rollouts, every update on all of it, the paper's advantage, no weight cap) and SB3 PPO with the same settings
+  OffPolicyPPO (hyperparams/offppo.yml; replay of 2 rollouts, K uniformly drawn samples per update, the paper's advantage, no weight cap) and SB3 PPO with the same settings
   (hyperparams/ppo.yml) at 1M steps; SAC and TD3 (hyperparams/{sac,td3}.yml, rl-zoo3's MuJoCo settings)
   at a reduced 300k-step budget with 3 seeds.
 hyperparams_dir: hyperparams
@@ -22,7 +22,7 @@ variants:
     algo: offppo
     # Pinned, not left to the class defaults, so a later change of a default cannot mix into
     # runs already made; these are the defaults chosen by ablations_short.yml.
-    overrides: {replay_rollouts: 4, sampling: all, segment_length: null, advantage: paper, weight_cap: null}
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null}
   ppo:
     algo: ppo
   sac:
