@@ -480,6 +480,11 @@ class ReportBuilder:
     def _compare(self, name: str, task: str, paper: float | None, s: dict[str, Any], budget: str) -> str:
         ours = s["best3"]
         paper_steps = paper * 1000 if paper is not None else None
+        if s["n"] < 3:
+            # "best 3 of N" is undefined: no verdict, rather than a '/' that reads as "not reached".
+            median = f"{fmt_k(s['median'])}k" if s["median"] is not None else "not reached"
+            reached = f"{s['n_reached']}/{s['n']} finished seeds reach it, median {median}"
+            return f"{name} on {task} ({budget}): too few finished seeds for best 3 of N ({reached})."
         if ours is None and paper_steps is None:
             verdict = "agree: neither reaches the threshold"
         elif ours is None:
