@@ -461,7 +461,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 original_rewards = vec_normalize.get_original_reward()
             else:
                 new_original_obs, original_rewards = new_obs, rewards
-            self._check_finite(new_original_obs, original_rewards, infos)
+            self._check_finite(new_original_obs, original_rewards)
 
             truncated = np.array(
                 [bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos, strict=True)],
@@ -506,7 +506,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         callback.on_rollout_end()
         return True
 
-    def _check_finite(self, obs: Any, rewards: np.ndarray, infos: list[dict[str, Any]]) -> None:
+    def _check_finite(self, obs: Any, rewards: np.ndarray) -> None:
         if not np.all(np.isfinite(rewards)):
             bad = np.flatnonzero(~np.isfinite(rewards))
             raise ValueError(
@@ -682,11 +682,12 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 with th.no_grad():
                     log_ratio = log_prob - old_log_prob
                     # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), for target_kl.
-                    approx_kl = th.mean((th.exp(log_ratio) - 1) - log_ratio)
+                    ratio = th.exp(log_ratio)
+                    approx_kl = th.mean((ratio - 1) - log_ratio)
                     losses["policy_gradient_loss"].append(policy_loss.detach())
                     losses["value_loss"].append(value_loss.detach())
                     losses["entropy_loss"].append(entropy_loss.detach())
-                    losses["clip_fraction"].append(th.mean((th.abs(th.exp(log_ratio) - 1) > clip_range).float()))
+                    losses["clip_fraction"].append(th.mean((th.abs(ratio - 1) > clip_range).float()))
                     losses["approx_kl"].append(approx_kl)
 
                 if self.target_kl is not None and approx_kl.item() > 1.5 * self.target_kl:
