@@ -92,6 +92,12 @@ class Run:
         return self.spec["grid"], self.spec["env_id"], self.spec["variant"]
 
 
+def diverged_at(run: Run) -> int | None:
+    """Timestep at which the run diverged (the runner's ``done.json``), None if it did not."""
+    info = (run.done or {}).get("diverged")
+    return int(info["at_timesteps"]) if info else None
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
     if not path.exists() or path.stat().st_size == 0:
         return pd.DataFrame({"timesteps": pd.Series(dtype=float)})
@@ -379,6 +385,9 @@ class ReportBuilder:
         if not runs:
             return "not run"
         text = f"{len(done)}/{max(len(expected), len(runs))} done"
+        n_diverged = sum(diverged_at(r) is not None for r in done)
+        if n_diverged:
+            text += f" ({n_diverged} diverged)"
         if partial:
             budget = partial[0].spec["n_timesteps"]
             text += "; running: " + ", ".join(f"seed {r.spec['seed']} at {r.timesteps}/{budget}" for r in partial)
@@ -423,7 +432,10 @@ class ReportBuilder:
                         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
                         spec = runs[0].spec if runs else None
                         budget = f"{spec['n_timesteps'] / 1000:g}k steps" if spec else "?"
-                        budgets[(variant, task_of(env_id))] = f"{budget}, seeds {_seed_list(expected)}"
+                        done_seeds = _seed_list([r.spec["seed"] for r in runs])
+                        budgets[(variant, task_of(env_id))] = (
+                            f"{budget}, seeds {done_seeds} finished (grid: {_seed_list(expected)})"
+                        )
         lines = [
             "## Table 1: timesteps to reach the threshold (thousands)",
             "",
@@ -529,13 +541,16 @@ class ReportBuilder:
         if g.get("description"):
             lines += [str(g["description"]).strip(), ""]
         source = g.get("_source", f"benchmarks/grids/{grid}.yml")
-        lines += [f"Run it: `python -m benchmarks.runner {source} --jobs 2`. Seeds: "]
+        lines += [f"Run it: `python -m benchmarks.runner {source} --jobs 2`. Seeds in the grid file: "]
         variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
         seeds_line = "; ".join(
             f"{v}: {_seed_list(sorted({s for e, vv, s in expected_runs(g) if vv == v}))}" for v in g["variants"]
         )
         lines[-1] += (seeds_line or "as in the run folders") + "."
-        lines.append("")
+        finished_line = "; ".join(
+            f"{v} on {e}: {_seed_list([r.spec['seed'] for r in by[v]])}" for e, by in finished.items() for v in by if by[v]
+        )
+        lines += ["", f"Seeds finished (what every statistic below uses): {finished_line or 'none'}.", ""]
         notes = self.root / grid / "notes.md"
         if notes.exists():
             lines += ["### Notes", "", notes.read_text(encoding="utf-8").strip(), ""]
@@ -571,8 +586,15 @@ class ReportBuilder:
                 n = scores[variant].shape[0]
                 budget = by_variant[variant][0].spec["n_timesteps"]
                 ci = f"[{lo:.0f}, {hi:.0f}]" if n >= 2 else "(no CI, n=1)"
-                cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n} at {budget / 1000:g}k steps"
+                n_diverged = sum(diverged_at(r) is not None for r in by_variant[variant])
+                note = f", {n_diverged} diverged" if n_diverged else ""
+                cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n}{note} at {budget / 1000:g}k steps"
         rows = [[v, *(cells.get((e, v), "not run") for e in finished)] for v in variants]
+        if any("diverged" in cell for cell in cells.values()):
+            lines += [
+                "A diverged run counts with its evaluations up to the divergence (its last one as its final return).",
+                "",
+            ]
         return [*lines, md_table(["variant", *finished], rows), ""]
 
     def _threshold_and_wallclock(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
@@ -629,7 +651,7 @@ class ReportBuilder:
                             env_id,
                             variant,
                             run.spec["seed"],
-                            run.done["num_timesteps"] if run.done else "",
+                            _steps_cell(run),
                             f"{fr:.1f}" if fr is not None else "",
                             fmt_k(t) if task_of(env_id) in THRESHOLDS else "",
                         ]
@@ -663,6 +685,13 @@ class ReportBuilder:
                 else:
                     lines += [f"`{grid}_{name}`: no data yet (not run).", ""]
         return lines
+
+
+def _steps_cell(run: Run) -> str:
+    if not run.done:
+        return ""
+    at = diverged_at(run)
+    return f"{run.done['num_timesteps']}" if at is None else f"{at} (diverged)"
 
 
 def _seed_list(seeds: Sequence[int]) -> str:

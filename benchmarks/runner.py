@@ -347,13 +347,12 @@ def preprocess_hyperparams(spec: RunSpec) -> tuple[dict[str, Any], EnvSettings]:
     if hp.pop("callback", None) is not None:
         raise ValueError("hyperparameter 'callback' is not supported by the benchmark runner")
 
-    replay_rollouts = hp.pop("replay_rollouts", None)  # the same key and meaning as sb3_offppo.zoo's
-    if replay_rollouts is not None:
-        if spec.algo != "offppo":
-            raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
-        from sb3_offppo.zoo_sampler import replay_buffer_size
+    # replay_rollouts: the same key and meaning as in sb3_offppo.zoo (imported here: it needs optuna)
+    if hp.get("replay_rollouts") is not None and spec.algo != "offppo":
+        raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
+    from sb3_offppo.zoo_sampler import resolve_replay_rollouts
 
-        hp["buffer_size"] = replay_buffer_size(replay_rollouts, hp.get("n_steps"), settings.n_envs)
+    resolve_replay_rollouts(hp, settings.n_envs)
 
     hp = ExperimentManager._preprocess_schedules(hp)
     if isinstance(hp.get("train_freq"), list):
@@ -822,6 +821,8 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     import torch as th
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from sb3_offppo import TrainingDivergedError
+
     hp, settings = preprocess_hyperparams(spec)
     cls = algo_class(spec.algo)
     ckpt = find_checkpoint(run_dir)
@@ -867,21 +868,30 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     callback = _make_callback_class()(spec, run_dir, root, recorder, clock, eval_env, deadline, start_timesteps)
     # learn() counts from the loaded num_timesteps; with nothing left it only runs the final evaluation.
     remaining = max(spec.n_timesteps - model.num_timesteps, 0)
-    model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=ckpt is None)
+    diverged: dict[str, Any] | None = None
+    try:
+        model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=ckpt is None)
+    except TrainingDivergedError as exc:
+        # A result, not a crash: resuming would only replay the divergence, and leaving the run
+        # unfinished would drop it from the statistics (survivor bias). It is finished here, marked.
+        diverged = {"at_timesteps": int(model.num_timesteps), "message": str(exc)}
     eval_env.close()
     env.close()
 
     attempt["ended_at"] = _now()
     attempt["to_timesteps"] = int(model.num_timesteps)
+    if diverged is not None:
+        attempt["diverged"] = diverged
     atomic_write_json(meta_path, meta)
-    if callback.stopped:
+    if callback.stopped and diverged is None:
         return f"{spec.run_dir}: stopped at {model.num_timesteps} steps (checkpoint written)"
 
     recorder.write()
-    model.save(run_dir / "final_model.zip")
-    vec_normalize = model.get_vec_normalize_env()
-    if vec_normalize is not None:
-        vec_normalize.save(str(run_dir / "final_vecnormalize.pkl"))
+    if diverged is None:  # a diverged model holds NaN parameters: nothing worth loading
+        model.save(run_dir / "final_model.zip")
+        vec_normalize = model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            vec_normalize.save(str(run_dir / "final_vecnormalize.pkl"))
     totals = clock.totals()
     evals = recorder.rows["evals"]
     done = {
@@ -891,14 +901,18 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
         "n_episodes": len(recorder.rows["episodes"]),
         "n_evals": len(evals),
         "n_update_rows": len(recorder.rows["updates"]),
+        # A diverged run's last evaluation is the last one before it diverged.
         "final_eval_mean_return": evals[-1]["mean_return"] if evals else None,
         "n_attempts": len(meta["attempts"]),
         "finished_at": _now(),
+        **({"diverged": diverged} if diverged is not None else {}),
     }
     atomic_write_json(run_dir / "done.json", done)
     if not keep_checkpoint:
         for name in ("checkpoint", "checkpoint.old", "checkpoint.tmp"):
             shutil.rmtree(run_dir / name, ignore_errors=True)
+    if diverged is not None:
+        return f"{spec.run_dir}: done, DIVERGED at {diverged['at_timesteps']} steps (recorded as finished)"
     return f"{spec.run_dir}: done, {done['num_timesteps']} steps, {done['steps_per_s']:.0f} steps/s"
 
 

@@ -2,11 +2,11 @@
 
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
 
-from sb3_offppo.offppo import OffPolicyPPO
+from sb3_offppo.offppo import OffPolicyPPO, TrainingDivergedError
 from sb3_offppo.version import __version__
 
 MlpPolicy = ActorCriticPolicy
 CnnPolicy = ActorCriticCnnPolicy
 MultiInputPolicy = MultiInputActorCriticPolicy
 
-__all__ = ["CnnPolicy", "MlpPolicy", "MultiInputPolicy", "OffPolicyPPO", "__version__"]
+__all__ = ["CnnPolicy", "MlpPolicy", "MultiInputPolicy", "OffPolicyPPO", "TrainingDivergedError", "__version__"]

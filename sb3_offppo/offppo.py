@@ -58,6 +58,14 @@ class UpdateBatch(NamedTuple):
     ages: th.Tensor
 
 
+class TrainingDivergedError(FloatingPointError):
+    """An update left the policy or value network with NaN/Inf parameters (the run has diverged).
+
+    Raised by :meth:`OffPolicyPPO.train` with the update and timestep at which it happened and the
+    previous update's off-policy statistics, instead of the error torch raises later when it builds a
+    distribution from NaN parameters."""
+
+
 SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
 
@@ -571,13 +579,36 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         if self.clip_range_vf is not None:
             clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
 
-        # Sample T_{0:K} from the replay memory R as contiguous [L, B] segments.
-        data = self._sample_update_data()
-        # No grad, current networks: log pi_old, values, V-trace targets, advantages, w.
-        batch = self._recompute_targets(data)
-        # N epochs of minibatches of M on Eq. (12) and the value regression.
-        losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
+        try:
+            # Sample T_{0:K} from the replay memory R as contiguous [L, B] segments.
+            data = self._sample_update_data()
+            # No grad, current networks: log pi_old, values, V-trace targets, advantages, w.
+            batch = self._recompute_targets(data)
+            # N epochs of minibatches of M on Eq. (12) and the value regression.
+            losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
+        except ValueError as error:
+            # NaN parameters surface mid-update as torch's "invalid values" of a distribution.
+            if self._parameters_finite():
+                raise
+            raise self._diverged_error() from error
+        # One host sync per update (not per minibatch): stop at the update that diverged.
+        if not self._parameters_finite():
+            raise self._diverged_error()
         self._log_update(batch, losses, loss, clip_range, clip_range_vf)
+
+    def _parameters_finite(self) -> bool:
+        return bool(th.stack([th.isfinite(param).all() for param in self.policy.parameters()]).all())
+
+    def _diverged_error(self) -> TrainingDivergedError:
+        keys = ("kl_pi_old_pi_new", "approx_kl", "ess", "weight_max", "value_loss")
+        previous = ", ".join(f"{key}={self.last_update_stats[key]:.4g}" for key in keys if key in self.last_update_stats)
+        return TrainingDivergedError(
+            f"OffPolicyPPO diverged: the update after rollout {self._n_rollouts} (timestep {self.num_timesteps}) "
+            "left non-finite network parameters. "
+            f"Previous update: {previous or 'none'}. A large KL per update or a small ESS before this point means "
+            "the updates moved too far from the behaviour data: try target_kl, weight_cap, a smaller replay "
+            "(buffer_size), sampling='uniform', or a lower learning_rate."
+        )
 
     def _recompute_targets(self, data: ReplaySegments) -> UpdateBatch:
         """Everything the gradient steps need, computed once with the networks as they are now

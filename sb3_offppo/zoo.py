@@ -38,7 +38,7 @@ except ImportError as e:  # pragma: no cover - depends on the installed extras
     raise ImportError("The RL Zoo integration needs rl-zoo3 and its extras: pip install 'sb3-offppo[zoo]'") from e
 
 from sb3_offppo import OffPolicyPPO
-from sb3_offppo.zoo_sampler import convert_offppo_params, replay_buffer_size, sample_offppo_params
+from sb3_offppo.zoo_sampler import convert_offppo_params, resolve_replay_rollouts, sample_offppo_params
 
 ALGO_NAME = "offppo"
 #: This package's hyperparameter files (a link to the repository's top-level ``hyperparams/``).
@@ -83,10 +83,8 @@ class ExperimentManager(ZooExperimentManager):
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> tuple[dict[str, Any], Any, Any, Any]:
         hyperparams, env_wrapper, callbacks, vec_env_wrapper = super()._preprocess_hyperparams(hyperparams)
         # self.n_envs is known from here on; OffPolicyPPO counts buffer_size over all envs
-        if self.algo == ALGO_NAME and "replay_rollouts" in hyperparams:
-            hyperparams["buffer_size"] = replay_buffer_size(
-                hyperparams.pop("replay_rollouts"), hyperparams.get("n_steps"), self.n_envs
-            )
+        if self.algo == ALGO_NAME:
+            resolve_replay_rollouts(hyperparams, self.n_envs)
         return hyperparams, env_wrapper, callbacks, vec_env_wrapper
 
 

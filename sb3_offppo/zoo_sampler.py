@@ -29,7 +29,7 @@ from sb3_offppo.offppo import OffPolicyPPO
 # Choices, kept as module constants so tests and users can see the search space.
 N_STEPS_POW = (8, 11)  # K = 2**8 = 256 ... 2**11 = 2048 steps per env and rollout; paper: 1024
 BATCH_SIZE_POW = (5, 8)  # M = 32 ... 256; paper: 32. 256 <= the smallest K, so M <= K * n_envs
-REPLAY_ROLLOUTS = (1, 2, 4, 8)  # replay capacity in rollouts; OffPolicyPPO's default is 4
+REPLAY_ROLLOUTS = (1, 2, 4, 8)  # replay capacity in rollouts; OffPolicyPPO's default is 2
 SAMPLING = ("uniform", "newest_plus_uniform", "all")
 ONE_MINUS_GAE_LAMBDA = (0.001, 0.2)  # lambda in [0.8, 0.999], log-uniform in 1 - lambda; paper: 0.95
 CLIP_RANGE = (0.1, 0.2, 0.3)
@@ -67,6 +67,27 @@ def replay_buffer_size(replay_rollouts: int, n_steps: int | None, n_envs: int) -
     if n_steps is None:
         n_steps = inspect.signature(OffPolicyPPO.__init__).parameters["n_steps"].default
     return int(replay_rollouts) * int(n_steps) * int(n_envs)
+
+
+def resolve_replay_rollouts(hyperparams: dict[str, Any], n_envs: int) -> None:
+    """
+    Replace the key ``replay_rollouts`` of ``hyperparams`` by the ``buffer_size`` it means, in place.
+
+    :param hyperparams: zoo hyperparameters of an OffPolicyPPO run (YAML entry plus overrides)
+    :param n_envs: number of parallel envs of the run
+    :raises ValueError: if ``buffer_size`` is given too: the two name the same capacity, and
+        silently keeping one of them would train with a replay size the user did not ask for
+    """
+    if hyperparams.get("replay_rollouts") is None:  # absent, or None: buffer_size (or its default) decides
+        hyperparams.pop("replay_rollouts", None)
+        return
+    if hyperparams.get("buffer_size") is not None:
+        raise ValueError(
+            f"replay_rollouts={hyperparams['replay_rollouts']!r} and buffer_size={hyperparams['buffer_size']!r} "
+            "both set the replay size: give one of them (to override a buffer_size of the YAML entry, "
+            "set buffer_size to None, e.g. --hyperparams buffer_size:None replay_rollouts:4)"
+        )
+    hyperparams["buffer_size"] = replay_buffer_size(hyperparams.pop("replay_rollouts"), hyperparams.get("n_steps"), n_envs)
 
 
 def sample_offppo_params(trial: optuna.Trial, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:

@@ -153,6 +153,36 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     assert all(len(attempts(p.parent)) == 1 for p in stamps)
 
 
+def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run that diverges is a result: finished (not retried forever, not dropped from the statistics),
+    marked in done.json and in the report. The divergence is OffPolicyPPO's own check, made to fire
+    after the second update."""
+    from sb3_offppo import OffPolicyPPO
+
+    monkeypatch.setattr(OffPolicyPPO, "_parameters_finite", lambda self: self.num_timesteps < 512)
+    grid = write_grid(tmp_path, "div", {"offppo": {"algo": "offppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    results = tmp_path / "results"
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    run_dir = results / "div" / "CartPole-v1" / "offppo" / "seed_0"
+    done = json.loads((run_dir / "done.json").read_text())
+    assert done["diverged"]["at_timesteps"] == 512 and "timestep 512" in done["diverged"]["message"]
+    assert not (run_dir / "final_model.zip").exists() and not (run_dir / "checkpoint").exists()
+    # Evaluations up to the divergence are kept; the last one is the run's final return.
+    evals = runner.read_csv_rows(run_dir / "evals.csv")
+    assert [e["timesteps"] for e in evals] == [0] and done["final_eval_mean_return"] == evals[-1]["mean_return"]
+    assert runner.run_status(run_dir) == ("done", 512)
+    assert runner.main([str(grid), "--results", str(results)]) == 0  # skipped, not retried
+    assert len(attempts(run_dir)) == 1
+
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(results), "--out", str(out), "--reps", "50"]) == 0
+    text = out.read_text()
+    assert "| offppo | 1/1 done (1 diverged) |" in text
+    assert "| CartPole-v1 | offppo | 0 | 512 (diverged) |" in text
+    assert "n=1, 1 diverged at 1.5k steps" in text
+    assert "Seeds finished (what every statistic below uses): offppo on CartPole-v1: 0." in text
+
+
 def _run_killed(grid: Path, results: Path, kill_at: int, extra: list[str]) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, runner.KILL_ENV_VAR: str(kill_at)}
     return subprocess.run(
@@ -344,8 +374,11 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     assert cells(("PPO", "ours: median [IQR]"))[5] == "(0/4 done; running: seed 0 at 100000/500000)"
     assert cells(("SAC", "ours: best 3 of N"))[2:] == ["not run"] * 6
     assert cells(("Off-Policy PPO", "paper (best 3 of 10)"))[2:] == ["340", "210", "70", "220", "310", "2800"]
-    assert "Off-Policy PPO on Hopper (500k steps, seeds 0-3): agree: 200k vs the paper's 210k (x0.95)." in text
-    assert "PPO on Hopper (500k steps, seeds 0-3): agree: neither reaches the threshold." in text
+    assert (
+        "Off-Policy PPO on Hopper (500k steps, seeds 0-3 finished (grid: 0-3)): agree: 200k vs the paper's 210k (x0.95)."
+        in text
+    )
+    assert "PPO on Hopper (500k steps, seeds 0-3 finished (grid: 0-3)): agree: neither reaches the threshold." in text
     assert "- Hopper (seeds 4 vs 4): holds: median 250k vs PPO not reached" in text
     # Final return IQM over the 4 finished seeds: all end at 3500 (offppo) and 2999 (ppo).
     assert "3500 [3500, 3500] n=4" in text and "2999 [2999, 2999] n=4" in text

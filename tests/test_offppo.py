@@ -26,7 +26,7 @@ from stable_baselines3.common.envs import (
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-from sb3_offppo import OffPolicyPPO
+from sb3_offppo import OffPolicyPPO, TrainingDivergedError
 
 SMALL = dict(n_steps=32, batch_size=16, n_epochs=2, seed=0)
 PPO_TRAIN_KEYS = {
@@ -323,6 +323,32 @@ def test_non_finite_env_data_raises(bad: str) -> None:
     model = OffPolicyPPO("MlpPolicy", NaNEnv(bad), **SMALL)
     with pytest.raises(ValueError, match="non-finite"):
         model.learn(64)
+
+
+@pytest.mark.parametrize("nan_at_step", [1, 4])
+def test_divergence_raises_at_the_update_that_diverged(nan_at_step: int) -> None:
+    """A NaN gradient (standing in for an exploding update) must stop training with our error at the
+    update where it happened: at gradient step 1 of 4, torch's distribution check fires at the next
+    minibatch; at step 4, the last of the update, only the end-of-update check can see it."""
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL)  # 2 epochs x 2 minibatches per update
+    calls = []
+
+    def poison(grad: th.Tensor) -> th.Tensor:
+        calls.append(1)
+        return grad * float("nan") if len(calls) == nan_at_step else grad
+
+    model.policy.action_net.weight.register_hook(poison)
+    with pytest.raises(TrainingDivergedError, match=r"rollout 1 \(timestep 32\)") as info:
+        model.learn(96)
+    assert isinstance(info.value, FloatingPointError)
+    # Mid-update the cause is torch's error about the distribution's parameters; at the end, none.
+    assert isinstance(info.value.__cause__, ValueError) == (nan_at_step < 4)
+    assert model.num_timesteps == 32
+
+
+def test_finite_update_after_diverged_check_keeps_training() -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(96)
+    assert model._parameters_finite() and model._n_rollouts == 3
 
 
 def test_load_with_other_number_of_envs_builds_a_matching_replay(tmp_path: pathlib.Path) -> None:

@@ -31,7 +31,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_offppo import OffPolicyPPO
 from sb3_offppo import zoo_sampler as space
 from sb3_offppo.zoo import HYPERPARAMS_DIR, ExperimentManager, register, train_main
-from sb3_offppo.zoo_sampler import convert_offppo_params, sample_offppo_params
+from sb3_offppo.zoo_sampler import convert_offppo_params, resolve_replay_rollouts, sample_offppo_params
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO_HYPERPARAMS = Path(rl_zoo3.__file__).parent / "hyperparams"
@@ -108,6 +108,18 @@ def test_default_hyperparameter_file(algo: str, env_id: str, expected: Path, tmp
     custom = tmp_path / "custom.yml"
     custom.write_text(yaml.safe_dump({env_id: {"policy": "MlpPolicy", "n_timesteps": 10}}))
     assert ExperimentManager(argparse.Namespace(), algo, env_id, str(tmp_path), config=str(custom)).config == str(custom)
+
+
+def test_replay_rollouts_and_buffer_size_together_raise(tmp_path: Path) -> None:
+    register()
+    params = {"n_steps": 64, "batch_size": 32, "replay_rollouts": 5, "buffer_size": 1000}
+    manager = ExperimentManager(argparse.Namespace(), "offppo", "CartPole-v1", str(tmp_path), eval_freq=-1, hyperparams=params)
+    with pytest.raises(ValueError, match="replay_rollouts=5 and buffer_size=1000"):
+        manager.setup_experiment()
+    # buffer_size None (the YAML entry's value overridden away) leaves replay_rollouts in charge
+    hyperparams = {"n_steps": 64, "replay_rollouts": 3, "buffer_size": None}
+    resolve_replay_rollouts(hyperparams, n_envs=2)
+    assert hyperparams == {"n_steps": 64, "buffer_size": 3 * 64 * 2}
 
 
 def test_replay_rollouts_sizes_the_replay(tmp_path: Path) -> None:
