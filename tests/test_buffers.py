@@ -161,3 +161,24 @@ def test_bad_sizes() -> None:
     fill(buffer, 2)
     with pytest.raises(ValueError, match="segment length"):
         buffer.segment_starts_uniform(length=3, n_per_env=1)
+
+
+@pytest.mark.parametrize("rollouts", [2, 4])
+def test_k_uniform_samples_per_update_use_each_transition_once_in_expectation(rollouts: int) -> None:
+    """Why sampling='uniform' reuses no more data than PPO (README, "Defaults"): each update draws
+    K = n_steps steps of the replay as one segment at a uniform start and each rollout adds K, so
+    a transition is used in exactly one update in expectation, wherever it sits in its rollout and
+    whatever the replay size. Counted here on the real buffer over many updates."""
+    n_steps, n_updates = 8, 4000
+    buffer = BehaviourReplayBuffer(rollouts * n_steps, OBS, ACT, n_envs=1)
+    np.random.seed(0)
+    uses = np.zeros(n_updates * n_steps)
+    for update in range(n_updates):
+        fill(buffer, n_steps, start=update * n_steps)
+        starts, envs = buffer.segment_starts_uniform(length=n_steps, n_per_env=1)
+        segment = buffer.sample_segments(starts, envs, length=n_steps, current_rollout=update)
+        np.add.at(uses, segment.observations[:, 0, 0].numpy().astype(int), 1)
+    # Transitions that spent their whole life in the replay (not the first or last few rollouts).
+    lived = uses[rollouts * n_steps : (n_updates - rollouts) * n_steps].reshape(-1, n_steps)
+    np.testing.assert_allclose(lived.mean(axis=0), 1.0, atol=0.06)  # every position in the rollout
+    assert lived.max() <= rollouts and lived.min() == 0  # used 0..rollouts times, 1 on average
