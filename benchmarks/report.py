@@ -376,7 +376,28 @@ class ReportBuilder:
                 out.setdefault(run.spec["env_id"], {}).setdefault(run.spec["variant"], []).append(run)
         return out
 
+    def with_references(self, grid: str) -> tuple[dict[str, dict[str, list[Run]]], list[str]]:
+        """The grid's finished runs plus those of the runs it names under ``reference: {grid: [variants]}``
+        (labelled ``grid/variant``, same envs), so that an ablation is read beside its baselines; and the
+        variant labels in table order."""
+        g = self.grids[grid]
+        finished = self.finished(grid)
+        variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
+        for other, other_variants in (g.get("reference") or {}).items():
+            other_finished = self.finished(other) if other in self.grids else {}
+            for variant in other_variants:
+                label = f"{other}/{variant}"
+                variants.append(label)
+                for env_id, by_variant in finished.items():
+                    by_variant[label] = other_finished.get(env_id, {}).get(variant, [])
+        return finished, variants
+
     def status_cell(self, grid: str, env_id: str, variant: str) -> str:
+        if "/" in variant:  # a reference to another grid's variant
+            other, variant = variant.split("/", 1)
+            if other not in self.grids:
+                return "not run"
+            grid = other
         """'not run', or 'k/n done' plus unfinished runs' progress."""
         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
         runs = [r for r in self.runs if r.key == (grid, env_id, variant)]
@@ -536,13 +557,12 @@ class ReportBuilder:
 
     def grid_section(self, grid: str) -> list[str]:
         g = self.grids[grid]
-        finished = self.finished(grid)
+        finished, variants = self.with_references(grid)
         lines = [f"## Grid `{grid}`", ""]
         if g.get("description"):
             lines += [str(g["description"]).strip(), ""]
         source = g.get("_source", f"benchmarks/grids/{grid}.yml")
         lines += [f"Run it: `python -m benchmarks.runner {source} --jobs 2`. Seeds in the grid file: "]
-        variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
         seeds_line = "; ".join(
             f"{v}: {_seed_list(sorted({s for e, vv, s in expected_runs(g) if vv == v}))}" for v in g["variants"]
         )
@@ -551,6 +571,8 @@ class ReportBuilder:
             f"{v} on {e}: {_seed_list([r.spec['seed'] for r in by[v]])}" for e, by in finished.items() for v in by if by[v]
         )
         lines += ["", f"Seeds finished (what every statistic below uses): {finished_line or 'none'}.", ""]
+        if g.get("reference"):
+            lines += ["Rows `grid/variant` are another grid's runs on the same tasks, shown for comparison.", ""]
         notes = self.root / grid / "notes.md"
         if notes.exists():
             lines += ["### Notes", "", notes.read_text(encoding="utf-8").strip(), ""]

@@ -395,6 +395,34 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     assert all(f"| Hopper-v4 | offppo | {s} |" in text for s in range(4))
 
 
+def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None:
+    root = tmp_path / "results"
+    step = 100_000
+    grids = {
+        "main": {"name": "main", "envs": ["Hopper-v4"], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}},
+        "reuse": {
+            "name": "reuse",
+            "envs": ["Hopper-v4"],
+            "seeds": [0, 1],
+            "variants": {"offppo_all": {"algo": "offppo"}},
+            "reference": {"main": ["ppo"], "missing_grid": ["ppo"]},
+        },
+    }
+    for name, grid in grids.items():
+        (root / name).mkdir(parents=True)
+        (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
+    for seed in (0, 1):
+        fake_run(root, "main", "Hopper-v4", "ppo", seed, [0.0, 1000.0, 2000.0 + seed], step, done=True)
+    fake_run(root, "reuse", "Hopper-v4", "offppo_all", 0, [0.0, 3000.0, 3100.0], step, done=True)
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
+    section = out.read_text().split("## Grid `reuse`")[1]
+    assert "| main/ppo | 2/2 done |" in section and "| missing_grid/ppo | not run |" in section
+    assert "| main/ppo | 2000 [2000, 2001] n=2 at 200k steps |" in section
+    assert "| offppo_all | 3100 (no CI, n=1) n=1 at 200k steps |" in section
+    assert "| Hopper-v4 | main/ppo | 1 |" in section  # every seed of the reference too
+
+
 def test_report_renders_with_no_results(tmp_path: Path) -> None:
     out = tmp_path / "REPORT.md"
     assert report.main(["--results", str(tmp_path / "empty"), "--out", str(out)]) == 0

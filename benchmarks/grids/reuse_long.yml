@@ -14,9 +14,11 @@ name: reuse_long
 description: >-
   Hopper-v4 at 1M steps, the paper's settings, OffPolicyPPO training on its whole replay each update
   (sampling all): replay of 2 rollouts (each transition in 2 updates, 2x PPO's gradient steps), and a
-  replay of 4 rollouts with target_kl 0.02 (PPO's early stop). Reference: main.yml's offppo (uniform,
-  2 rollouts) and ppo on the same seeds.
+  replay of 4 rollouts with target_kl 0.02 (PPO's early stop). Reference rows main/offppo (uniform,
+  2 rollouts) and main/ppo: main.yml's runs on the same seeds.
 hyperparams_dir: hyperparams
+# The report shows these runs of main.yml beside this grid's (same task, settings and seeds).
+reference: {main: [offppo, ppo]}
 envs: [Hopper-v4]
 seeds: [0, 1, 2, 3, 4]
 n_timesteps: 1000000
