@@ -283,7 +283,15 @@ def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
 def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
     grid = write_grid(tmp_path, "ray", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0
-    assert (tmp_path / "r" / "ray" / "CartPole-v1" / "ppo" / "seed_0" / "done.json").exists()
+    assert runner.main([str(grid), "--results", str(tmp_path / "local")]) == 0
+    run = Path("ray") / "CartPole-v1" / "ppo" / "seed_0"
+    files = {name: sorted(p.name for p in (tmp_path / name / run).iterdir()) for name in ("r", "local")}
+    assert files["r"] == files["local"] and "done.json" in files["r"]
+    # Same seed, same process layout (one torch thread): the same training, whichever backend ran it.
+    evals = {name: runner.read_csv_rows(tmp_path / name / run / "evals.csv") for name in ("r", "local")}
+    assert [e["mean_return"] for e in evals["r"]] == [e["mean_return"] for e in evals["local"]]
+    assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0  # skips the done run
+    assert len(attempts(tmp_path / "r" / run)) == 1
 
 
 # --------------------------------------------------------------------------------------------------------------
