@@ -448,7 +448,7 @@ class ReportBuilder:
         for grid in self.paper_grids():
             for env_id, by_variant in self.finished(grid).items():
                 for variant, runs in by_variant.items():
-                    if variant in PAPER_TABLE1 and task_of(env_id) in THRESHOLDS:
+                    if runs and variant in PAPER_TABLE1 and task_of(env_id) in THRESHOLDS:
                         ours.setdefault((variant, task_of(env_id)), []).extend(runs)
                         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
                         spec = runs[0].spec if runs else None
