@@ -115,7 +115,7 @@ def load_runs(results_root: Path) -> list[Run]:
                 spec=read_json(spec_path),
                 status=status,
                 timesteps=steps,
-                done=read_json(run_dir / "done.json") if status == "done" else None,
+                done=read_json(run_dir / "done.json") if status in ("done", "corrupted") else None,
                 evals=_read_csv(run_dir / "evals.csv"),
                 episodes=_read_csv(run_dir / "episodes.csv"),
                 updates=_read_csv(run_dir / "updates.csv"),
@@ -393,22 +393,28 @@ class ReportBuilder:
         return finished, variants
 
     def status_cell(self, grid: str, env_id: str, variant: str) -> str:
+        """'not run', or 'k/n done' plus diverged, corrupted and unfinished runs."""
         if "/" in variant:  # a reference to another grid's variant
             other, variant = variant.split("/", 1)
             if other not in self.grids:
                 return "not run"
             grid = other
-        """'not run', or 'k/n done' plus unfinished runs' progress."""
         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
         runs = [r for r in self.runs if r.key == (grid, env_id, variant)]
         done = [r for r in runs if r.status == "done"]
-        partial = [r for r in runs if r.status != "done"]
+        corrupted = [r for r in runs if r.status == "corrupted"]
+        partial = [r for r in runs if r.status not in ("done", "corrupted")]
         if not runs:
             return "not run"
         text = f"{len(done)}/{max(len(expected), len(runs))} done"
         n_diverged = sum(diverged_at(r) is not None for r in done)
         if n_diverged:
             text += f" ({n_diverged} diverged)"
+        if corrupted:
+            # Excluded from every statistic: its curves are not the ones its done.json describes.
+            text += "; CORRUPTED (files changed after finishing, excluded): " + ", ".join(
+                f"seed {r.spec['seed']}" for r in corrupted
+            )
         if partial:
             budget = partial[0].spec["n_timesteps"]
             text += "; running: " + ", ".join(f"seed {r.spec['seed']} at {r.timesteps}/{budget}" for r in partial)

@@ -36,6 +36,7 @@ import contextlib
 import csv
 import dataclasses
 import datetime
+import hashlib
 import importlib
 import json
 import multiprocessing
@@ -729,10 +730,42 @@ def find_checkpoint(run_dir: Path) -> Path | None:
     return None
 
 
+#: the files of a finished run whose SHA-256 ``done.json`` records, so that a later change is detected
+RESULT_FILES = ("episodes.csv", "evals.csv", "updates.csv", "final_model.zip")
+
+
+def file_digests(run_dir: Path) -> dict[str, str]:
+    """SHA-256 of each of the run's :data:`RESULT_FILES` that exists."""
+    return {
+        name: hashlib.sha256((run_dir / name).read_bytes()).hexdigest() for name in RESULT_FILES if (run_dir / name).exists()
+    }
+
+
+def changed_result_files(run_dir: Path) -> list[str]:
+    """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``;
+    empty for runs finished before digests were recorded."""
+    recorded = read_json(run_dir / "done.json").get("sha256", {})
+    now = file_digests(run_dir)
+    return sorted(name for name, digest in recorded.items() if now.get(name) != digest)
+
+
+def finished_status(spec: RunSpec, results_root: Path) -> str:
+    """Status line of a run that has ``done.json``: skipped, or FAILED if its result files changed since."""
+    changed = changed_result_files(results_root / spec.run_dir)
+    if changed:
+        return (
+            f"{spec.run_dir}: FAILED: corrupted: {', '.join(changed)} changed after the run finished "
+            "(restore them, or move the folder away to rerun it)"
+        )
+    return f"{spec.run_dir}: already done"
+
+
 def run_status(run_dir: Path) -> tuple[str, int]:
-    """("done" | "partial" | "new", timesteps reached) from the files alone."""
+    """("done" | "corrupted" | "partial" | "new", timesteps reached) from the files alone. "corrupted": finished,
+    but a result file changed after ``done.json`` recorded its digest (e.g. a git checkout of an older version)."""
     if (run_dir / "done.json").exists():
-        return "done", int(read_json(run_dir / "done.json")["num_timesteps"])
+        steps = int(read_json(run_dir / "done.json")["num_timesteps"])
+        return ("corrupted" if changed_result_files(run_dir) else "done"), steps
     ckpt = find_checkpoint(run_dir)
     if ckpt is not None:
         return "partial", int(read_json(ckpt / "state.json")["num_timesteps"])
@@ -795,7 +828,7 @@ def run_one(
     root = Path(results_root)
     run_dir = root / spec.run_dir
     if (run_dir / "done.json").exists():
-        return f"{spec.run_dir}: already done"
+        return finished_status(spec, root)
     run_dir.mkdir(parents=True, exist_ok=True)
     if (run_dir / "spec.json").exists():
         stored = read_json(run_dir / "spec.json")
@@ -906,6 +939,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
         "n_attempts": len(meta["attempts"]),
         "finished_at": _now(),
         **({"diverged": diverged} if diverged is not None else {}),
+        "sha256": file_digests(run_dir),
     }
     atomic_write_json(run_dir / "done.json", done)
     if not keep_checkpoint:
@@ -942,7 +976,7 @@ def run_grid_local(
 ) -> list[str]:
     """Run specs ``jobs`` at a time, each in its own process with one torch thread; failures are reported, not fatal."""
     pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
-    statuses = [f"{s.run_dir}: already done" for s in specs if s not in pending]
+    statuses = [finished_status(s, results_root) for s in specs if s not in pending]
     command = command or command_line()
     if jobs <= 1:
         for spec in pending:
@@ -1004,7 +1038,7 @@ def run_grid_ray(
     remote_run = ray.remote(num_cpus=1, max_retries=2)(run_one)
     command = command or command_line()
     pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
-    statuses = [f"{s.run_dir}: already done" for s in specs if s not in pending]
+    statuses = [finished_status(s, results_root) for s in specs if s not in pending]
     refs = {remote_run.remote(s.to_dict(), str(results_root), deadline, keep_checkpoint, command): s for s in pending}
     remaining = list(refs)
     while remaining:

@@ -152,6 +152,20 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     assert {p: p.stat().st_mtime_ns for p in results.rglob("done.json")} == stamps
     assert all(len(attempts(p.parent)) == 1 for p in stamps)
 
+    # A finished run whose results change afterwards (here: evals.csv cut back, as a checkout of an older
+    # commit would) is reported as corrupted, not skipped silently nor counted in the report.
+    run_dir = results / "tiny" / "CartPole-v1" / "ppo" / "seed_1"
+    assert set(json.loads((run_dir / "done.json").read_text())["sha256"]) == set(runner.RESULT_FILES)
+    evals_file = run_dir / "evals.csv"
+    evals_file.write_text("\n".join(evals_file.read_text().splitlines()[:2]) + "\n")
+    assert runner.run_status(run_dir) == ("corrupted", 1536)
+    assert runner.main([str(grid), "--results", str(results), "--variants", "ppo"]) == 1
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(results), "--out", str(out), "--reps", "50"]) == 0
+    text = out.read_text()
+    assert "| ppo | 1/2 done; CORRUPTED (files changed after finishing, excluded): seed 1 |" in text
+    assert "| CartPole-v1 | ppo | 1 |" not in text and "| CartPole-v1 | ppo | 0 |" in text
+
 
 def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A run that diverges is a result: finished (not retried forever, not dropped from the statistics),
