@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from benchmarks.runner import DEFAULT_RESULTS, atomic_write_text, parse_seeds, read_json, run_status
+from benchmarks.runner import DEFAULT_RESULTS, atomic_write_text, parse_seeds, read_json, run_dir_of, run_status
 
 #: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
 THRESHOLDS: dict[str, float] = {
@@ -108,11 +108,17 @@ def load_runs(results_root: Path) -> list[Run]:
     runs = []
     for spec_path in sorted(results_root.rglob("spec.json")):
         run_dir = spec_path.parent
+        spec = read_json(spec_path)
+        # Only folders where the runner put them (<grid>/<env>/<variant>/seed_<k>): a run folder copied
+        # elsewhere (evidence kept beside a grid's notes) must not count as a second run of its spec.
+        expected = run_dir_of(spec.get("grid", ""), spec.get("env_id", ""), spec.get("variant", ""), spec.get("seed", -1))
+        if run_dir.relative_to(results_root).as_posix() != expected:
+            continue
         status, steps = run_status(run_dir)
         runs.append(
             Run(
                 path=run_dir,
-                spec=read_json(spec_path),
+                spec=spec,
                 status=status,
                 timesteps=steps,
                 done=read_json(run_dir / "done.json") if status in ("done", "corrupted") else None,

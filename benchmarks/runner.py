@@ -152,6 +152,11 @@ def read_json(path: Path) -> Any:
 # Grid specification
 
 
+def run_dir_of(grid: str, env_id: str, variant: str, seed: int) -> str:
+    """A run's folder relative to the results root: ``<grid>/<env>/<variant>/seed_<k>``."""
+    return f"{grid}/{env_id}/{variant}/seed_{seed}"
+
+
 @dataclasses.dataclass(frozen=True)
 class RunSpec:
     """One training run, fully resolved; its JSON form is stored as ``spec.json`` in the run folder."""
@@ -171,7 +176,7 @@ class RunSpec:
 
     @property
     def run_dir(self) -> str:
-        return f"{self.grid}/{self.env_id}/{self.variant}/seed_{self.seed}"
+        return run_dir_of(self.grid, self.env_id, self.variant, self.seed)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -6,6 +6,7 @@ import importlib.util
 import itertools
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -436,6 +437,8 @@ def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None
     for seed in (0, 1):
         fake_run(root, "main", "Hopper-v4", "ppo", seed, [0.0, 1000.0, 2000.0 + seed], step, done=True)
     fake_run(root, "reuse", "Hopper-v4", "offppo_all", 0, [0.0, 3000.0, 3100.0], step, done=True)
+    # A copy of a run folder kept as evidence elsewhere under the root is not a run of its own.
+    shutil.copytree(root / "main/Hopper-v4/ppo/seed_0", root / "main/evidence_copy")
     out = tmp_path / "REPORT.md"
     assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
     section = out.read_text().split("## Grid `reuse`")[1]
