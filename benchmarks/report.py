@@ -223,18 +223,29 @@ def iqm_with_ci(scores: dict[str, np.ndarray], reps: int, seed: int = 0) -> dict
     from rliable import library as rly
     from rliable import metrics
 
-    usable = {k: v for k, v in scores.items() if v.shape[0] >= 1}
-    if not usable:
-        return {}
-    with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
-        warnings.simplefilter("ignore", FutureWarning)
-        point, interval = rly.get_interval_estimates(
-            usable,
-            lambda x: np.array([metrics.aggregate_iqm(x)]),
-            reps=reps,
-            random_state=np.random.RandomState(seed),
-        )
-    return {k: (float(point[k][0]), float(interval[k][0][0]), float(interval[k][1][0])) for k in usable}
+    out = {}
+    for method, values in scores.items():
+        if values.shape[0] < 1:
+            continue
+        # rliable 1.2's StratifiedBootstrap draws its resampling indices from numpy's *global* RNG
+        # (np.random.choice in _get_indices), whatever random_state says. So the global RNG is seeded
+        # here, once per method, and restored after: the same runs get the same CI in every table they
+        # appear in, and a rebuilt report repeats its numbers.
+        global_state = np.random.get_state()
+        np.random.seed(seed)
+        try:
+            with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
+                warnings.simplefilter("ignore", FutureWarning)
+                point, interval = rly.get_interval_estimates(
+                    {method: values},
+                    lambda x: np.array([metrics.aggregate_iqm(x)]),
+                    reps=reps,
+                    random_state=np.random.RandomState(seed),
+                )
+        finally:
+            np.random.set_state(global_state)
+        out[method] = (float(point[method][0]), float(interval[method][0][0]), float(interval[method][1][0]))
+    return out
 
 
 def final_return(run: Run) -> float | None:

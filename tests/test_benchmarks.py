@@ -467,3 +467,14 @@ def test_report_reads_real_runner_output_of_the_process_pool(tmp_path: Path) -> 
     final = runner.read_csv_rows(results / "real/CartPole-v1/ppo/seed_5/evals.csv")[-1]["mean_return"]
     assert f"| CartPole-v1 | ppo | 5 | 768 | {final:.1f} |" in text
     assert np.isfinite(final)
+
+
+def test_iqm_ci_of_the_same_runs_does_not_depend_on_the_other_methods() -> None:
+    rng = np.random.default_rng(0)
+    a, b, c = (rng.normal(loc, 100.0, size=(5, 1)) for loc in (1000.0, 1500.0, 2000.0))
+    alone = report.iqm_with_ci({"a": a}, reps=500)["a"]
+    np.random.seed(123)  # rliable resamples with numpy's global RNG: its state must not matter either
+    assert report.iqm_with_ci({"b": b, "a": a, "c": c}, reps=500)["a"] == alone
+    assert report.iqm_with_ci({"a": a}, reps=500)["a"] == alone
+    lo, hi = alone[1], alone[2]
+    assert lo < alone[0] < hi  # and it is an interval around the point estimate
