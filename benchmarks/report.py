@@ -474,8 +474,7 @@ class ReportBuilder:
                     if runs and variant in PAPER_TABLE1 and task_of(env_id) in THRESHOLDS:
                         ours.setdefault((variant, task_of(env_id)), []).extend(runs)
                         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
-                        spec = runs[0].spec if runs else None
-                        budget = f"{spec['n_timesteps'] / 1000:g}k steps" if spec else "?"
+                        budget = f"{runs[0].spec['n_timesteps'] / 1000:g}k steps"
                         done_seeds = _seed_list([r.spec["seed"] for r in runs])
                         budgets[(variant, task_of(env_id))] = (
                             f"{budget}, seeds {done_seeds} finished (grid: {_seed_list(expected)})"
@@ -621,6 +620,7 @@ class ReportBuilder:
         score = score or final_return
         lines = [f"### {title}: IQM [95% bootstrap CI] (finished seeds)", ""]
         cells: dict[tuple[str, str], str] = {}
+        any_diverged = False
         for env_id, by_variant in finished.items():
             scores = {}
             for variant, runs in by_variant.items():
@@ -633,9 +633,10 @@ class ReportBuilder:
                 ci = f"[{lo:.0f}, {hi:.0f}]" if n >= 2 else "(no CI, n=1)"
                 n_diverged = sum(diverged_at(r) is not None for r in by_variant[variant])
                 note = f", {n_diverged} diverged" if n_diverged else ""
+                any_diverged = any_diverged or n_diverged > 0
                 cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n}{note} at {budget / 1000:g}k steps"
         rows = [[v, *(cells.get((e, v), "not run") for e in finished)] for v in variants]
-        if any("diverged" in cell for cell in cells.values()):
+        if any_diverged:
             lines += [
                 "A diverged run counts with its evaluations up to the divergence (its last one as its final return).",
                 "",

@@ -353,12 +353,13 @@ def preprocess_hyperparams(spec: RunSpec) -> tuple[dict[str, Any], EnvSettings]:
     if hp.pop("callback", None) is not None:
         raise ValueError("hyperparameter 'callback' is not supported by the benchmark runner")
 
-    # replay_rollouts: the same key and meaning as in sb3_offppo.zoo (imported here: it needs optuna)
-    if hp.get("replay_rollouts") is not None and spec.algo != "offppo":
-        raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
-    from sb3_offppo.zoo_sampler import resolve_replay_rollouts
+    # replay_rollouts: the same key and meaning as in sb3_offppo.zoo (imported only then: it needs optuna)
+    if "replay_rollouts" in hp:
+        if hp["replay_rollouts"] is not None and spec.algo != "offppo":
+            raise ValueError(f"replay_rollouts applies to offppo only, not {spec.algo}")
+        from sb3_offppo.zoo_sampler import resolve_replay_rollouts
 
-    resolve_replay_rollouts(hp, settings.n_envs)
+        resolve_replay_rollouts(hp, settings.n_envs)
 
     hp = ExperimentManager._preprocess_schedules(hp)
     if isinstance(hp.get("train_freq"), list):
@@ -746,10 +747,10 @@ def file_digests(run_dir: Path) -> dict[str, str]:
     }
 
 
-def changed_result_files(run_dir: Path) -> list[str]:
-    """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``;
-    empty for runs finished before digests were recorded."""
-    recorded = read_json(run_dir / "done.json").get("sha256", {})
+def changed_result_files(run_dir: Path, done: dict[str, Any] | None = None) -> list[str]:
+    """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``
+    (``done``: its content, if already read); empty for runs finished before digests were recorded."""
+    recorded = (done if done is not None else read_json(run_dir / "done.json")).get("sha256", {})
     now = file_digests(run_dir)
     return sorted(name for name, digest in recorded.items() if now.get(name) != digest)
 
@@ -765,12 +766,18 @@ def finished_status(spec: RunSpec, results_root: Path) -> str:
     return f"{spec.run_dir}: already done"
 
 
+def split_finished(specs: Sequence[RunSpec], results_root: Path) -> tuple[list[RunSpec], list[str]]:
+    """(specs still to run, status lines of those with ``done.json``), for either backend."""
+    pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
+    return pending, [finished_status(s, results_root) for s in specs if s not in pending]
+
+
 def run_status(run_dir: Path) -> tuple[str, int]:
     """("done" | "corrupted" | "partial" | "new", timesteps reached) from the files alone. "corrupted": finished,
     but a result file changed after ``done.json`` recorded its digest (e.g. a git checkout of an older version)."""
     if (run_dir / "done.json").exists():
-        steps = int(read_json(run_dir / "done.json")["num_timesteps"])
-        return ("corrupted" if changed_result_files(run_dir) else "done"), steps
+        done = read_json(run_dir / "done.json")
+        return ("corrupted" if changed_result_files(run_dir, done) else "done"), int(done["num_timesteps"])
     ckpt = find_checkpoint(run_dir)
     if ckpt is not None:
         return "partial", int(read_json(ckpt / "state.json")["num_timesteps"])
@@ -980,8 +987,7 @@ def run_grid_local(
     command: str | None = None,
 ) -> list[str]:
     """Run specs ``jobs`` at a time, each in its own process with one torch thread; failures are reported, not fatal."""
-    pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
-    statuses = [finished_status(s, results_root) for s in specs if s not in pending]
+    pending, statuses = split_finished(specs, results_root)
     command = command or command_line()
     if jobs <= 1:
         for spec in pending:
@@ -1042,8 +1048,7 @@ def run_grid_ray(
     )
     remote_run = ray.remote(num_cpus=1, max_retries=2)(run_one)
     command = command or command_line()
-    pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
-    statuses = [finished_status(s, results_root) for s in specs if s not in pending]
+    pending, statuses = split_finished(specs, results_root)
     refs = {remote_run.remote(s.to_dict(), str(results_root), deadline, keep_checkpoint, command): s for s in pending}
     remaining = list(refs)
     while remaining:
