@@ -747,12 +747,27 @@ def file_digests(run_dir: Path) -> dict[str, str]:
     }
 
 
+# done.json's row counts, for runs finished before it recorded digests.
+_COUNTED_FILES = {"episodes.csv": "n_episodes", "evals.csv": "n_evals", "updates.csv": "n_update_rows"}
+
+
+def _count_rows(path: Path) -> int | None:
+    if not path.exists():
+        return None
+    with path.open(newline="", encoding="utf-8") as f:
+        return sum(1 for _ in csv.DictReader(f))
+
+
 def changed_result_files(run_dir: Path, done: dict[str, Any] | None = None) -> list[str]:
     """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``
-    (``done``: its content, if already read); empty for runs finished before digests were recorded."""
-    recorded = (done if done is not None else read_json(run_dir / "done.json")).get("sha256", {})
+    (``done``: its content, if already read). Runs finished before digests were recorded are checked by the
+    weaker test their ``done.json`` allows: each CSV still has the number of rows it had at the end, which
+    catches the failure seen here (a partial snapshot restored over a finished run)."""
+    done = done if done is not None else read_json(run_dir / "done.json")
+    if "sha256" not in done:
+        return sorted(name for name, key in _COUNTED_FILES.items() if key in done and _count_rows(run_dir / name) != done[key])
     now = file_digests(run_dir)
-    return sorted(name for name, digest in recorded.items() if now.get(name) != digest)
+    return sorted(name for name, digest in done["sha256"].items() if now.get(name) != digest)
 
 
 def finished_status(spec: RunSpec, results_root: Path) -> str:

@@ -168,6 +168,23 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     assert "| CartPole-v1 | ppo | 1 |" not in text and "| CartPole-v1 | ppo | 0 |" in text
 
 
+def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path) -> None:
+    """Runs whose done.json predates the digests still show a restored partial snapshot as corrupted:
+    each CSV must keep the row count done.json recorded."""
+    run_dir = tmp_path / "g" / "Hopper-v4" / "ppo" / "seed_0"
+    run_dir.mkdir(parents=True)
+    runner.write_csv_atomic(run_dir / "episodes.csv", [{"timesteps": 10 * i, "return": float(i)} for i in range(5)])
+    runner.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 100 * i, "mean_return": float(i)} for i in range(3)])
+    runner.write_csv_atomic(run_dir / "updates.csv", [{"timesteps": 50 * i, "kl": 0.01} for i in range(4)])
+    runner.atomic_write_json(run_dir / "done.json", {"num_timesteps": 300, "n_episodes": 5, "n_evals": 3, "n_update_rows": 4})
+    assert runner.changed_result_files(run_dir) == []
+    assert runner.run_status(run_dir) == ("done", 300)
+    runner.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 0, "mean_return": 0.0}])
+    (run_dir / "updates.csv").unlink()
+    assert runner.changed_result_files(run_dir) == ["evals.csv", "updates.csv"]
+    assert runner.run_status(run_dir) == ("corrupted", 300)
+
+
 def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A run that diverges is a result: finished (not retried forever, not dropped from the statistics),
     marked in done.json and in the report. The divergence is OffPolicyPPO's own check, made to fire
