@@ -11,12 +11,13 @@ The definitions used throughout are in :data:`DEFINITIONS` (printed at the top o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import shlex
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -218,6 +219,21 @@ def _steps(steps: float | None) -> str:
     return "not reached" if steps is None else f"{steps / 1000:.0f}k"
 
 
+@contextlib.contextmanager
+def _bootstrap_rng(seed: int) -> Iterator[None]:
+    """Make an rliable bootstrap repeatable. rliable 1.2's StratifiedBootstrap draws its resampling indices
+    from numpy's *global* RNG (np.random.choice in _get_indices), whatever random_state says, so the global
+    RNG is seeded for the call and restored after: a rebuilt report repeats its numbers and figures."""
+    global_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
+            warnings.simplefilter("ignore", FutureWarning)
+            yield
+    finally:
+        np.random.set_state(global_state)
+
+
 def iqm_with_ci(scores: dict[str, np.ndarray], reps: int, seed: int = 0) -> dict[str, tuple[float, float, float]]:
     """IQM and 95% stratified-bootstrap CI per method; ``scores[m]`` has shape (runs, tasks)."""
     from rliable import library as rly
@@ -227,23 +243,14 @@ def iqm_with_ci(scores: dict[str, np.ndarray], reps: int, seed: int = 0) -> dict
     for method, values in scores.items():
         if values.shape[0] < 1:
             continue
-        # rliable 1.2's StratifiedBootstrap draws its resampling indices from numpy's *global* RNG
-        # (np.random.choice in _get_indices), whatever random_state says. So the global RNG is seeded
-        # here, once per method, and restored after: the same runs get the same CI in every table they
-        # appear in, and a rebuilt report repeats its numbers.
-        global_state = np.random.get_state()
-        np.random.seed(seed)
-        try:
-            with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
-                warnings.simplefilter("ignore", FutureWarning)
-                point, interval = rly.get_interval_estimates(
-                    {method: values},
-                    lambda x: np.array([metrics.aggregate_iqm(x)]),
-                    reps=reps,
-                    random_state=np.random.RandomState(seed),
-                )
-        finally:
-            np.random.set_state(global_state)
+        # Once per method: the same runs get the same CI in every table they appear in.
+        with _bootstrap_rng(seed):
+            point, interval = rly.get_interval_estimates(
+                {method: values},
+                lambda x: np.array([metrics.aggregate_iqm(x)]),
+                reps=reps,
+                random_state=np.random.RandomState(seed),
+            )
         out[method] = (float(point[method][0]), float(interval[method][0][0]), float(interval[method][1][0]))
     return out
 
@@ -291,8 +298,7 @@ def _mean_ci(matrix: np.ndarray, reps: int) -> tuple[np.ndarray, np.ndarray, np.
     if matrix.shape[0] < 2:
         mean = matrix.mean(axis=0)
         return mean, mean, mean
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
+    with _bootstrap_rng(0):
         point, interval = rly.get_interval_estimates(
             {"m": matrix}, lambda x: np.mean(x, axis=0), reps=reps, random_state=np.random.RandomState(0)
         )

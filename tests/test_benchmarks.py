@@ -486,6 +486,24 @@ def test_report_reads_real_runner_output_of_the_process_pool(tmp_path: Path) -> 
     assert np.isfinite(final)
 
 
+def test_curve_ci_band_does_not_depend_on_numpys_global_rng() -> None:
+    """The figures' CI bands are rebuilt the same (rliable resamples with the global RNG), and building
+    them leaves the caller's global RNG where it was."""
+    matrix = np.random.default_rng(1).normal(0.0, 1.0, size=(5, 20))
+    np.random.seed(7)
+    first = report._mean_ci(matrix, reps=200)
+    after_first = np.random.random()
+    np.random.seed(123)
+    second = report._mean_ci(matrix, reps=200)
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.random.seed(7)
+    assert np.random.random() == after_first
+    mean, lo, hi = first
+    np.testing.assert_allclose(mean, matrix.mean(axis=0))
+    assert np.all(lo < mean) and np.all(mean < hi)
+
+
 def test_iqm_ci_of_the_same_runs_does_not_depend_on_the_other_methods() -> None:
     rng = np.random.default_rng(0)
     a, b, c = (rng.normal(loc, 100.0, size=(5, 1)) for loc in (1000.0, 1500.0, 2000.0))
