@@ -269,6 +269,33 @@ def mean_eval_return(run: Run) -> float | None:
     return float(run.evals["mean_return"].mean())
 
 
+# Fractions of the budget that bound the "early" and "late" phases of the per-update diagnostics.
+EARLY_PHASE, LATE_PHASE = 0.2, 0.8
+
+
+def update_diagnostics(run: Run) -> dict[str, float | None]:
+    """Per-update diagnostics of one run by phase, from its ``updates.csv``: the median KL(pi_old || pi_new)
+    over updates before 20% of the budget (``kl_early``) and from 80% on (``kl_late``); from 80% on, the
+    share of updates whose ESS of the behaviour weights is under 0.5 (``ess_low_late``) and the largest
+    single weight (``weight_max_late``); the policy std of the last update (``final_std``). None where the
+    run has no such column or no update in that phase (PPO has no weights; a diverged run may stop early)."""
+    df, budget = run.updates, float(run.spec["n_timesteps"])
+    early = df[df["timesteps"] < EARLY_PHASE * budget]
+    late = df[df["timesteps"] >= LATE_PHASE * budget]
+
+    def stat(frame: pd.DataFrame, col: str, fn: Callable[[pd.Series], float]) -> float | None:
+        values = frame[col].dropna() if col in frame else pd.Series(dtype=float)
+        return None if values.empty else float(fn(values))
+
+    return {
+        "kl_early": stat(early, "kl_pi_old_pi_new", pd.Series.median),
+        "kl_late": stat(late, "kl_pi_old_pi_new", pd.Series.median),
+        "ess_low_late": stat(late, "ess", lambda e: (e < 0.5).mean()),
+        "weight_max_late": stat(late, "weight_max", pd.Series.max),
+        "final_std": stat(df.tail(1), "std", lambda s: s.iloc[-1]),
+    }
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Figures
 
@@ -698,6 +725,7 @@ class ReportBuilder:
                 for run in by_variant.get(variant, []):
                     t, _ = run_time_to_threshold(run, self.source)
                     fr = final_return(run)
+                    d = update_diagnostics(run)
                     rows.append(
                         [
                             env_id,
@@ -706,12 +734,35 @@ class ReportBuilder:
                             _steps_cell(run),
                             f"{fr:.1f}" if fr is not None else "",
                             fmt_k(t) if task_of(env_id) in THRESHOLDS else "",
+                            _num(d["kl_early"], ".3f"),
+                            _num(d["kl_late"], ".3f"),
+                            _num(d["ess_low_late"], ".0%"),
+                            _num(d["weight_max_late"], ".0f"),
+                            _num(d["final_std"], ".2f"),
                         ]
                     )
         if not rows:
             return ["### Every seed", "", "No finished runs.", ""]
-        header = ["env", "variant", "seed", "steps", "final return", "k steps to threshold"]
-        return ["### Every seed", "", md_table(header, rows), ""]
+        header = [
+            "env",
+            "variant",
+            "seed",
+            "steps",
+            "final return",
+            "k steps to threshold",
+            "median KL, first 20%",
+            "median KL, last 20%",
+            "ESS < 0.5, last 20%",
+            "largest weight, last 20%",
+            "final std",
+        ]
+        legend = (
+            "Per-update diagnostics from each run's `updates.csv`, by share of the budget: the median "
+            "KL(pi_old || pi_new) per update, the share of updates whose ESS of the behaviour weights is under 0.5, "
+            "the largest single weight pi_old/mu, and the policy std at the last update (mean over action dimensions). "
+            "An empty cell: the run has no such column (PPO has no behaviour weights) or no update in that phase."
+        )
+        return ["### Every seed", "", legend, "", md_table(header, rows), ""]
 
     def _figures(self, grid: str, finished: dict[str, dict[str, list[Run]]]) -> list[str]:
         lines = ["### Figures", ""]
@@ -744,6 +795,10 @@ def _steps_cell(run: Run) -> str:
         return ""
     at = diverged_at(run)
     return f"{run.done['num_timesteps']}" if at is None else f"{at} (diverged)"
+
+
+def _num(value: float | None, fmt: str) -> str:
+    return "" if value is None else format(value, fmt)
 
 
 def _seed_list(seeds: Sequence[int]) -> str:

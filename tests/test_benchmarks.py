@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -344,6 +345,33 @@ def test_threshold_statistics_on_known_curves() -> None:
     assert half["q25"] is None and half["median"] is None and half["n_reached"] == 1
 
 
+def test_update_diagnostics_by_phase_on_known_updates() -> None:
+    # 10 updates over a 1000-step budget: timesteps 0, 100, ..., 900. Early phase (< 200): rows 0-1;
+    # late phase (>= 800): rows 8-9.
+    t = np.arange(10) * 100
+    updates = pd.DataFrame(
+        {
+            "timesteps": t,
+            "kl_pi_old_pi_new": [0.01, 0.03, 9, 9, 9, 9, 9, 9, 0.2, 0.4],
+            "ess": [1, 1, 0, 0, 0, 0, 0, 0, 0.4, 0.9],
+            "weight_max": [1, 1, 999, 999, 999, 999, 999, 999, 7.0, 3.0],
+            "std": np.linspace(1.0, 0.1, 10),
+        }
+    )
+    empty = pd.DataFrame({"timesteps": pd.Series(dtype=float)})
+    run_of = lambda u: report.Run(Path("x"), {"n_timesteps": 1000}, "done", 1000, {}, empty, empty, u)  # noqa: E731
+    d = report.update_diagnostics(run_of(updates))
+    assert d["kl_early"] == pytest.approx(0.02) and d["kl_late"] == pytest.approx(0.3)
+    assert d["ess_low_late"] == pytest.approx(0.5) and d["weight_max_late"] == 7.0
+    assert d["final_std"] == pytest.approx(0.1)
+    # PPO's updates.csv has no behaviour weights: those cells stay empty, the KL is still read.
+    d = report.update_diagnostics(run_of(updates[["timesteps", "kl_pi_old_pi_new"]]))
+    assert d["ess_low_late"] is None and d["weight_max_late"] is None and d["final_std"] is None
+    assert d["kl_late"] == pytest.approx(0.3)
+    # A run that stopped before the late phase (diverged) has no late values.
+    assert report.update_diagnostics(run_of(updates.iloc[:5]))["kl_late"] is None
+
+
 def fake_run(root: Path, grid: str, env_id: str, variant: str, seed: int, curve: list[float], step: int, done: bool) -> None:
     spec = {
         "grid": grid,
@@ -433,6 +461,9 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     assert "main_ess`: no data yet (not run)" in text
     # Every seed listed.
     assert all(f"| Hopper-v4 | offppo | {s} |" in text for s in range(4))
+    # fake_run's KL is 0.01 / (i + 1) at update i = 1..5 of a 500k budget: first 20% (< 100k) has none,
+    # last 20% (>= 400k) is i = 4, 5 -> median 0.00183; no ESS, weight or std columns.
+    assert "| Hopper-v4 | offppo | 0 | 500000 | 3500.0 | 100 |  | 0.002 |  |  |  |" in text
 
 
 def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None:
