@@ -759,7 +759,8 @@ class ReportBuilder:
         legend = (
             "Per-update diagnostics from each run's `updates.csv`, by share of the budget: the median "
             "KL(pi_old || pi_new) per update, the share of updates whose ESS of the behaviour weights is under 0.5, "
-            "the largest single weight pi_old/mu, and the policy std at the last update (mean over action dimensions). "
+            "the largest single weight pi_old/mu (both after `weight_cap`, where a variant sets one), "
+            "and the policy std at the last update (mean over action dimensions). "
             "An empty cell: the run has no such column (PPO has no behaviour weights) or no update in that phase."
         )
         return ["### Every seed", "", legend, "", md_table(header, rows), ""]
