@@ -275,7 +275,8 @@ EARLY_PHASE, LATE_PHASE = 0.2, 0.8
 
 def update_diagnostics(run: Run) -> dict[str, float | None]:
     """Per-update diagnostics of one run by phase, from its ``updates.csv``: the median KL(pi_old || pi_new)
-    over updates before 20% of the budget (``kl_early``) and from 80% on (``kl_late``); from 80% on, the
+    over updates before ``EARLY_PHASE`` (20%) of the budget (``kl_early``) and from ``LATE_PHASE`` (80%) on
+    (``kl_late``); from 80% on, the
     share of updates whose ESS of the behaviour weights is under 0.5 (``ess_low_late``) and the largest
     single weight (``weight_max_late``); the policy std of the last update (``final_std``). None where the
     run has no such column or no update in that phase (PPO has no weights; a diverged run may stop early)."""
@@ -750,10 +751,10 @@ class ReportBuilder:
             "steps",
             "final return",
             "k steps to threshold",
-            "median KL, first 20%",
-            "median KL, last 20%",
-            "ESS < 0.5, last 20%",
-            "largest weight, last 20%",
+            f"median KL, first {EARLY_PHASE:.0%}",
+            f"median KL, last {1 - LATE_PHASE:.0%}",
+            f"ESS < 0.5, last {1 - LATE_PHASE:.0%}",
+            f"largest weight, last {1 - LATE_PHASE:.0%}",
             "final std",
         ]
         legend = (
