@@ -276,10 +276,10 @@ EARLY_PHASE, LATE_PHASE = 0.2, 0.8
 def update_diagnostics(run: Run) -> dict[str, float | None]:
     """Per-update diagnostics of one run by phase, from its ``updates.csv``: the median KL(pi_old || pi_new)
     over updates before ``EARLY_PHASE`` (20%) of the budget (``kl_early``) and from ``LATE_PHASE`` (80%) on
-    (``kl_late``); from 80% on, the
-    share of updates whose ESS of the behaviour weights is under 0.5 (``ess_low_late``) and the largest
-    single weight (``weight_max_late``); the policy std of the last update (``final_std``). None where the
-    run has no such column or no update in that phase (PPO has no weights; a diverged run may stop early)."""
+    (``kl_late``); in the late phase, the share of updates whose ESS of the behaviour weights is under 0.5
+    (``ess_low_late``) and the largest single weight (``weight_max_late``); the policy std of the last update
+    (``final_std``). None where the run has no such column or no update in that phase (PPO has no weights;
+    a diverged run may stop early)."""
     df, budget = run.updates, float(run.spec["n_timesteps"])
     early = df[df["timesteps"] < EARLY_PHASE * budget]
     late = df[df["timesteps"] >= LATE_PHASE * budget]
