@@ -563,6 +563,7 @@ def _make_callback_class() -> type[Any]:
             self.kl_states: Any = None
             self.kl_old_dist: Any = None
             self.stopped = False
+            self.stopped_at: int | None = None  # the checkpoint's timesteps when stopped on request
             self._stop_now = False
             kill_at = os.environ.get(KILL_ENV_VAR)
             self.kill_at = int(kill_at) if kill_at else None
@@ -615,6 +616,9 @@ def _make_callback_class() -> type[Any]:
             if stop_requested(self.results_root, self.deadline):
                 self._checkpoint()
                 self.stopped = self._stop_now = True
+                # learn() still takes one env step before on_step() ends it; that step is not in the
+                # checkpoint and is redone on resume, so the attempt ends here.
+                self.stopped_at = self.num_timesteps
             elif self.num_timesteps >= self.next_checkpoint:
                 self._checkpoint()
 
@@ -938,13 +942,14 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     eval_env.close()
     env.close()
 
+    stopped = callback.stopped and diverged is None
     attempt["ended_at"] = _now()
-    attempt["to_timesteps"] = int(model.num_timesteps)
+    attempt["to_timesteps"] = int(callback.stopped_at if stopped else model.num_timesteps)
     if diverged is not None:
         attempt["diverged"] = diverged
     atomic_write_json(meta_path, meta)
-    if callback.stopped and diverged is None:
-        return f"{spec.run_dir}: stopped at {model.num_timesteps} steps (checkpoint written)"
+    if stopped:
+        return f"{spec.run_dir}: stopped at {attempt['to_timesteps']} steps (checkpoint written)"
 
     recorder.write()
     if diverged is None:  # a diverged model holds NaN parameters: nothing worth loading

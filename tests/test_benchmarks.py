@@ -297,6 +297,31 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
         assert runner.read_csv_rows(run_dir / "updates.csv")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
 
 
+def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    _, (spec,) = runner.load_grid(grid)
+    results = tmp_path / "results"
+    run_dir = results / spec.run_dir
+    # Calls: run_one's check before training, then one at the start of each 256-step rollout; the
+    # 4th call (the third rollout's start, at 512 steps) asks to stop, as a deadline or STOP file would.
+    calls = itertools.count(1)
+    monkeypatch.setattr(runner, "stop_requested", lambda root, deadline: next(calls) >= 4)
+    assert runner.run_one(spec.to_dict(), str(results)) == f"{spec.run_dir}: stopped at 512 steps (checkpoint written)"
+    assert runner.run_status(run_dir) == ("partial", 512)
+    (first,) = attempts(run_dir)
+    # The attempt ends where its checkpoint is, not at the one step learn() takes before it returns.
+    assert first["from_timesteps"] == 0 and first["to_timesteps"] == 512
+    assert [e["timesteps"] for e in runner.read_csv_rows(run_dir / "evals.csv")] == [0, 512]
+
+    monkeypatch.setattr(runner, "stop_requested", lambda root, deadline: False)
+    assert "done, 1536 steps" in runner.run_one(spec.to_dict(), str(results))
+    first, second = attempts(run_dir)
+    assert second["from_timesteps"] == 512 and second["to_timesteps"] == 1536
+    assert [e["timesteps"] for e in runner.read_csv_rows(run_dir / "evals.csv")] == [0, 512, 1024, 1536]
+
+
 def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     _, (spec,) = runner.load_grid(grid)
