@@ -733,7 +733,7 @@ class ReportBuilder:
                             variant,
                             run.spec["seed"],
                             _steps_cell(run),
-                            f"{fr:.1f}" if fr is not None else "",
+                            _num(fr, ".1f"),
                             fmt_k(t) if task_of(env_id) in THRESHOLDS else "",
                             _num(d["kl_early"], ".3f"),
                             _num(d["kl_late"], ".3f"),

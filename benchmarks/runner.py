@@ -562,9 +562,7 @@ def _make_callback_class() -> type[Any]:
             self.last_n_updates = 0
             self.kl_states: Any = None
             self.kl_old_dist: Any = None
-            self.stopped = False
-            self.stopped_at: int | None = None  # the checkpoint's timesteps when stopped on request
-            self._stop_now = False
+            self.stopped_at: int | None = None  # the checkpoint's timesteps once stopped on request
             kill_at = os.environ.get(KILL_ENV_VAR)
             self.kill_at = int(kill_at) if kill_at else None
 
@@ -588,7 +586,7 @@ def _make_callback_class() -> type[Any]:
                             "wall_s": round(self.clock.train_s(), 3),
                         }
                     )
-            return not self._stop_now
+            return self.stopped_at is None
 
         def _on_rollout_end(self) -> None:
             if self.track_kl and self.spec.diag_freq == 0:
@@ -615,7 +613,6 @@ def _make_callback_class() -> type[Any]:
                 self._evaluate()
             if stop_requested(self.results_root, self.deadline):
                 self._checkpoint()
-                self.stopped = self._stop_now = True
                 # learn() still takes one env step before on_step() ends it; that step is not in the
                 # checkpoint and is redone on resume, so the attempt ends here.
                 self.stopped_at = self.num_timesteps
@@ -623,7 +620,7 @@ def _make_callback_class() -> type[Any]:
                 self._checkpoint()
 
         def _on_training_end(self) -> None:
-            if self._stop_now:
+            if self.stopped_at is not None:
                 return
             self._record_update()
             evals = self.recorder.rows["evals"]
@@ -942,7 +939,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     eval_env.close()
     env.close()
 
-    stopped = callback.stopped and diverged is None
+    stopped = callback.stopped_at is not None and diverged is None
     attempt["ended_at"] = _now()
     attempt["to_timesteps"] = int(callback.stopped_at if stopped else model.num_timesteps)
     if diverged is not None:
