@@ -57,6 +57,28 @@ def clipped_surrogate(
     return weights * th.min(surrogate_1, surrogate_2)
 
 
+def normalize_advantages(advantages: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
+    """Per-minibatch advantage normalisation: ``(A - m) / (std(A) + 1e-8)``.
+
+    ``weights=None``: SB3 PPO's, ``m`` the plain mean. It makes the minibatch's advantages sum to
+    zero, so no part of PPO's step merely raises the likelihood of the minibatch's own actions.
+    Eq. (12) weights each sample by ``w``, so the sum that matters there is ``sum w (A - m)``, which the
+    plain mean leaves non-zero when ``w`` is not constant. With ``weights`` given, ``m`` is the
+    importance-weighted mean ``sum w A / sum w``, which makes ``sum w (A - m)`` zero again; ``w == 1``
+    gives PPO's normalisation (up to rounding). The scale stays SB3's plain std (a step-size convention that
+    Adam mostly absorbs), so a few large weights cannot shrink it towards zero.
+
+    :param advantages: ``[n]`` advantages of one minibatch, ``n >= 2``.
+    :param weights: ``[n]`` detached ``w = pi_old/mu`` (after ``weight_cap``), or ``None``.
+    :return: ``[n]`` normalised advantages.
+    """
+    if weights is None:
+        centre = advantages.mean()
+    else:
+        centre = (weights * advantages).sum() / weights.sum().clamp(min=th.finfo(weights.dtype).tiny)
+    return (advantages - centre) / (advantages.std() + 1e-8)
+
+
 def effective_sample_size(weights: th.Tensor) -> th.Tensor:
     """Normalised effective sample size ``(sum w)^2 / (n * sum w^2)`` in ``(0, 1]``; 1 means on-policy."""
     n = weights.numel()

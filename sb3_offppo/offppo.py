@@ -24,6 +24,7 @@ from sb3_offppo.objective import (
     distribution_kl,
     effective_sample_size,
     importance_weights,
+    normalize_advantages,
     weight_quantiles,
 )
 from sb3_offppo.vtrace import successor_values, vtrace
@@ -68,6 +69,7 @@ class TrainingDivergedError(FloatingPointError):
 
 SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
+ADVANTAGE_NORMALIZATIONS = ("unweighted", "weighted")
 
 
 def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
@@ -114,6 +116,10 @@ class OffPolicyPPO(OnPolicyAlgorithm):
     :param clip_range_vf: Clipping of the value function around its values at the start of the
         update, as in PPO (``None``: no clipping). Depends on the reward scaling.
     :param normalize_advantage: Normalise the advantages per minibatch, as PPO does
+    :param advantage_normalization: How ``normalize_advantage`` centres them: ``"unweighted"``
+        (SB3 PPO's plain minibatch mean) or ``"weighted"`` (the mean weighted by ``w = pi_old/mu``,
+        so that ``sum w A`` over the minibatch is zero, as ``sum A`` is in PPO;
+        :func:`sb3_offppo.objective.normalize_advantages`). The two agree on on-policy data.
     :param ent_coef: Entropy coefficient for the loss calculation
     :param vf_coef: Value function coefficient for the loss calculation
     :param max_grad_norm: The maximum value for the gradient clipping
@@ -172,6 +178,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         clip_range: float | Schedule = 0.2,
         clip_range_vf: float | Schedule | None = None,
         normalize_advantage: bool = True,
+        advantage_normalization: str = "unweighted",
         ent_coef: float = 0.0,
         vf_coef: float = 0.5,
         max_grad_norm: float = 0.5,
@@ -220,6 +227,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         self.clip_range = clip_range
         self.clip_range_vf = clip_range_vf
         self.normalize_advantage = normalize_advantage
+        self.advantage_normalization = advantage_normalization
         self.target_kl = target_kl
         self.buffer_size = buffer_size
         self.sampling = sampling
@@ -262,6 +270,10 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {self.sampling!r}")
         if self.advantage not in ADVANTAGE_MODES:
             raise ValueError(f"advantage must be one of {ADVANTAGE_MODES}, got {self.advantage!r}")
+        if self.advantage_normalization not in ADVANTAGE_NORMALIZATIONS:
+            raise ValueError(
+                f"advantage_normalization must be one of {ADVANTAGE_NORMALIZATIONS}, got {self.advantage_normalization!r}"
+            )
         if self.segment_length is not None:
             _check_int("segment_length", self.segment_length, 1)
             if self.n_steps % self.segment_length != 0:
@@ -667,6 +679,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
     ) -> tuple[dict[str, list[th.Tensor]], th.Tensor]:
         """N epochs over shuffled minibatches of M (Algorithm 1's inner loops), as in SB3 2.9.2
         ``PPO.train``; what differs: the surrogate carries ``w``, the value targets are V-trace's,
+        the advantages may be centred on their ``w``-weighted mean (``advantage_normalization``),
         and per-minibatch statistics stay tensors (no host sync per step unless ``target_kl``)."""
         n_samples = batch.returns.shape[0]
         losses: dict[str, list[th.Tensor]] = {
@@ -688,12 +701,14 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 )
                 values_pred = values_pred.flatten()
                 advantages = batch.advantages[index]
+                weights = batch.weights[index]
                 # Normalization does not make sense if mini batchsize == 1, see SB3 issue #325
                 if self.normalize_advantage and len(advantages) > 1:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                    weighted = self.advantage_normalization == "weighted"
+                    advantages = normalize_advantages(advantages, weights if weighted else None)
 
                 # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-                surrogate = clipped_surrogate(log_prob, old_log_prob, advantages, batch.weights[index], clip_range)
+                surrogate = clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range)
                 policy_loss = -surrogate.mean()
 
                 if clip_range_vf is None:

@@ -10,6 +10,7 @@ from sb3_offppo.objective import (
     distribution_kl,
     effective_sample_size,
     importance_weights,
+    normalize_advantages,
     weight_quantiles,
 )
 
@@ -98,6 +99,28 @@ def test_effective_sample_size() -> None:
     assert effective_sample_size(th.tensor([1.0, 0.0, 0.0, 0.0])).item() == pytest.approx(0.25)
     w = th.tensor([1.0, 2.0, 3.0])
     assert effective_sample_size(w).item() == pytest.approx(36 / (3 * 14))
+
+
+def test_normalize_advantages_against_a_loop() -> None:
+    gen = th.Generator().manual_seed(0)
+    A = th.randn(32, generator=gen, dtype=th.float64) * 3 + 1
+    w = th.exp(th.randn(32, generator=gen, dtype=th.float64))
+    a, ws = A.tolist(), w.tolist()
+    n = len(a)
+    mean = sum(a) / n
+    std = (sum((x - mean) ** 2 for x in a) / (n - 1)) ** 0.5  # SB3: torch's unbiased std
+    weighted_mean = sum(wi * x for wi, x in zip(ws, a, strict=True)) / sum(ws)
+
+    plain = normalize_advantages(A)
+    th.testing.assert_close(plain, th.tensor([(x - mean) / (std + 1e-8) for x in a], dtype=th.float64))
+    assert plain.sum().item() == pytest.approx(0.0, abs=1e-10)  # PPO: the minibatch's advantages sum to 0
+
+    weighted = normalize_advantages(A, w)
+    th.testing.assert_close(weighted, th.tensor([(x - weighted_mean) / (std + 1e-8) for x in a], dtype=th.float64))
+    assert (w * weighted).sum().item() == pytest.approx(0.0, abs=1e-10)  # and here sum w A does
+    assert abs((w * plain).sum().item()) > 1e-3  # which the plain mean does not give
+    # On-policy weights (w = 1) give PPO's normalisation.
+    th.testing.assert_close(normalize_advantages(A, th.ones_like(A)), plain)
 
 
 def test_weight_quantiles() -> None:

@@ -168,7 +168,9 @@ def test_new_learn_call_cuts_the_replay_stream() -> None:
 
 
 def test_save_load_parity(tmp_path: pathlib.Path) -> None:
-    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", sampling="newest_plus_uniform", weight_cap=5.0, **SMALL).learn(96)
+    model = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", sampling="newest_plus_uniform", weight_cap=5.0, advantage_normalization="weighted", **SMALL
+    ).learn(96)
     obs = np.stack([model.observation_space.sample() for _ in range(20)])
     expected, _ = model.predict(obs, deterministic=True)
     model.save(tmp_path / "model.zip")
@@ -176,6 +178,7 @@ def test_save_load_parity(tmp_path: pathlib.Path) -> None:
     actions, _ = loaded.predict(obs, deterministic=True)
     np.testing.assert_array_equal(actions, expected)
     assert (loaded.sampling, loaded.weight_cap, loaded.n_steps) == ("newest_plus_uniform", 5.0, 32)
+    assert loaded.advantage_normalization == "weighted"
     loaded.set_env(make_vec_env("Pendulum-v1", n_envs=1, seed=3))
     loaded.learn(64, reset_num_timesteps=False)
     assert loaded.num_timesteps == 96 + 64
@@ -273,6 +276,7 @@ def test_identity_env_is_solved() -> None:
         (dict(weight_cap=0.0), "weight_cap"),
         (dict(sampling="random"), "sampling"),
         (dict(advantage="td"), "advantage"),
+        (dict(advantage_normalization="mean"), "advantage_normalization"),
         (dict(segment_length=5, n_steps=32), "segment_length"),
         (dict(batch_size=1, n_steps=32), "batch_size"),
         (dict(learning_rate=-1.0), "learning_rate"),
@@ -367,6 +371,29 @@ def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
     ).learn(4 * 32)
     expected = {"uniform": 32, "newest_plus_uniform": 64, "all": 96}[sampling]
     assert model.last_update_stats["n_samples"] == expected
+
+
+@pytest.mark.parametrize("mode", ["unweighted", "weighted"])
+def test_advantage_normalization_receives_the_behaviour_weights(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sb3_offppo.offppo as offppo_module
+
+    calls: list[th.Tensor | None] = []
+    original = offppo_module.normalize_advantages
+
+    def recording(advantages: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
+        calls.append(weights)
+        return original(advantages, weights)
+
+    monkeypatch.setattr(offppo_module, "normalize_advantages", recording)
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=96, advantage_normalization=mode, **SMALL).learn(4 * 32)
+    # One call per minibatch: _n_updates counts epochs (as in SB3), each of 2 minibatches of 16.
+    assert len(calls) == model._n_updates * 2
+    if mode == "unweighted":
+        assert all(weights is None for weights in calls)
+    else:
+        assert all(weights is not None and weights.shape == (16,) for weights in calls)
+        # Past the first update the replay holds older rollouts, so the weights are not all 1.
+        assert any(not th.allclose(weights, th.ones_like(weights)) for weights in calls if weights is not None)
 
 
 def test_schedules_and_target_kl() -> None:

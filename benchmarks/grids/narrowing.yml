@@ -10,14 +10,18 @@
 # HalfCheetah-v4 shows the gap earliest (std at 300k: 0.17-0.21 against PPO's 0.25-0.33), so this grid
 # runs there at 300k steps. First suspect, the cheapest to rule in or out: SB3's per-minibatch advantage
 # normalisation, which uses the unweighted mean and std of a minibatch that mixes fresh and old
-# samples. offppo and ppo repeat main.yml's first 300k steps (same seeds and settings), a determinism
-# check as well as the reference.
+# samples. Eq. (12) weights each sample by w, so that normalisation leaves sum w A over a minibatch
+# non-zero: a constant part of the step that raises the likelihood of the minibatch's own actions (PPO's
+# normalisation makes sum A zero). offppo_weighted_norm centres on the w-weighted mean instead
+# (advantage_normalization="weighted"). offppo and ppo repeat main.yml's first 300k steps (same seeds
+# and settings), a determinism check as well as the reference.
 #   python -m benchmarks.runner benchmarks/grids/narrowing.yml --jobs 2
 name: narrowing
 description: >-
   HalfCheetah-v4 at 300k steps, the paper's settings and OffPolicyPPO's defaults, with and without the
-  per-minibatch advantage normalisation (normalize_advantage), for OffPolicyPPO and for PPO. Read the
-  final std and the KL columns of "Every seed".
+  per-minibatch advantage normalisation (normalize_advantage), for OffPolicyPPO and for PPO, and
+  OffPolicyPPO with the advantages centred on their w-weighted mean (advantage_normalization weighted).
+  Read the final std and the KL columns of "Every seed".
 hyperparams_dir: hyperparams
 envs: [HalfCheetah-v4]
 seeds: [0, 1, 2]
@@ -33,6 +37,9 @@ variants:
   offppo_no_adv_norm:
     algo: offppo
     overrides: {<<: *default, normalize_advantage: false}
+  offppo_weighted_norm:
+    algo: offppo
+    overrides: {<<: *default, advantage_normalization: weighted}
   ppo:
     algo: ppo
   ppo_no_adv_norm:
