@@ -184,6 +184,15 @@ def test_save_load_parity(tmp_path: pathlib.Path) -> None:
     assert loaded.num_timesteps == 96 + 64
 
 
+def test_model_saved_before_advantage_normalization_loads_with_the_plain_mean(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", advantage_normalization="weighted", **SMALL)
+    del model.advantage_normalization  # what a file saved before the parameter existed lacks
+    model.save(tmp_path / "old.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "old.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=3))
+    assert loaded.advantage_normalization == "unweighted"  # the behaviour the file was trained with
+    loaded.learn(64)
+
+
 def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
     model = OffPolicyPPO("MlpPolicy", "CartPole-v1", buffer_size=4 * 32, **SMALL).learn(96)
     model.save_replay_buffer(tmp_path / "replay.pkl")
