@@ -687,6 +687,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         }
         continue_training = True
         loss = th.zeros(())
+        centre_on_weighted_mean = self.advantage_normalization == "weighted"
         for epoch in range(self.n_epochs):
             losses["approx_kl"] = []  # PPO reports the last epoch's approximate KL
             # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
@@ -704,8 +705,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
                 weights = batch.weights[index]
                 # Normalization does not make sense if mini batchsize == 1, see SB3 issue #325
                 if self.normalize_advantage and len(advantages) > 1:
-                    weighted = self.advantage_normalization == "weighted"
-                    advantages = normalize_advantages(advantages, weights if weighted else None)
+                    advantages = normalize_advantages(advantages, weights if centre_on_weighted_mean else None)
 
                 # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
                 surrogate = clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range)
