@@ -70,6 +70,9 @@ class TrainingDivergedError(FloatingPointError):
 SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
 ADVANTAGE_NORMALIZATIONS = ("unweighted", "weighted")
+# Parameters added after the first release, with the value that models saved before them were trained
+# with: ``load`` gives a file without the key this value, whatever the parameter's default is now.
+LEGACY_VALUES: dict[str, Any] = {"advantage_normalization": "unweighted"}
 
 
 def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
@@ -396,6 +399,9 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             raise ValueError(f"{path!r} was not saved by OffPolicyPPO (it has no {', '.join(missing)})")
         if isinstance(path, io.BufferedIOBase) and start is not None:
             path.seek(start)
+        # SB3 builds the model with this class's defaults and overrides them with the file's data; a key
+        # the file lacks would silently take today's default, not the value the model was trained with.
+        legacy = {key: value for key, value in LEGACY_VALUES.items() if key not in data and key not in kwargs}
         return super().load(
             path,
             env=env,
@@ -403,6 +409,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             custom_objects=custom_objects,
             print_system_info=print_system_info,
             force_reset=force_reset,
+            **legacy,
             **kwargs,
         )
 

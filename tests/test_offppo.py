@@ -191,6 +191,10 @@ def test_model_saved_before_advantage_normalization_loads_with_the_plain_mean(tm
     loaded = OffPolicyPPO.load(tmp_path / "old.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=3))
     assert loaded.advantage_normalization == "unweighted"  # the behaviour the file was trained with
     loaded.learn(64)
+    with open(tmp_path / "old.zip", "rb") as stream:  # a stream, as SB3's load accepts
+        assert OffPolicyPPO.load(stream).advantage_normalization == "unweighted"
+    # An explicit argument still overrides, as SB3's load's kwargs do.
+    assert OffPolicyPPO.load(tmp_path / "old.zip", advantage_normalization="weighted").advantage_normalization == "weighted"
 
 
 def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
