@@ -401,7 +401,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             path.seek(start)
         # SB3 builds the model with this class's defaults and overrides them with the file's data; a key
         # the file lacks would silently take today's default, not the value the model was trained with.
-        legacy = {key: value for key, value in LEGACY_VALUES.items() if key not in data and key not in kwargs}
+        legacy = {key: value for key, value in LEGACY_VALUES.items() if key not in (data or {}) and key not in kwargs}
         return super().load(
             path,
             env=env,
