@@ -333,6 +333,13 @@ def _mean_ci(matrix: np.ndarray, reps: int) -> tuple[np.ndarray, np.ndarray, np.
     return point["m"], interval["m"][0], interval["m"][1]
 
 
+def variant_colours(variants: Sequence[str], palette: Sequence[str]) -> dict[str, str]:
+    """One colour per variant, in order of first appearance, the same in every panel of a figure (a task
+    where a variant has not run would otherwise shift the colours of the rest)."""
+    order = list(dict.fromkeys(variants))
+    return {variant: palette[i % len(palette)] for i, variant in enumerate(order)}
+
+
 def plot_panels(
     runs_by_env: dict[str, dict[str, list[Run]]],
     y_col: str,
@@ -364,12 +371,14 @@ def plot_panels(
         return False
     cols = min(3, len(panels))
     rows = math.ceil(len(panels) / cols)
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = variant_colours([variant for _, lines in panels for variant in lines], palette)
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
     for ax, (env_id, lines) in zip(axes.flat, panels, strict=False):
         for variant, (grid, matrix) in lines.items():
             mean, lo, hi = _mean_ci(matrix, reps)
-            ax.plot(grid, mean, label=f"{variant} (n={matrix.shape[0]})")
-            ax.fill_between(grid, lo, hi, alpha=0.2)
+            ax.plot(grid, mean, label=f"{variant} (n={matrix.shape[0]})", color=colours[variant])
+            ax.fill_between(grid, lo, hi, alpha=0.2, color=colours[variant])
         threshold = THRESHOLDS.get(task_of(env_id))
         if thresholds and threshold is not None:
             ax.axhline(threshold, color="grey", linestyle=":", linewidth=1)

@@ -397,6 +397,30 @@ def test_update_diagnostics_by_phase_on_known_updates() -> None:
     assert report.update_diagnostics(run_of(updates.iloc[:5]))["kl_late"] is None
 
 
+def test_a_variant_keeps_its_colour_in_every_panel(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Task 1 lacks variant "a" (not run there yet): its "b" must still be drawn in "b"'s colour of task 2.
+    import matplotlib.axes
+
+    assert report.variant_colours(["a", "b", "a", "c"], ["red", "blue"]) == {"a": "red", "b": "blue", "c": "red"}
+    drawn: list[tuple[str, str]] = []
+    plot = matplotlib.axes.Axes.plot
+
+    def recording_plot(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        drawn.append((kwargs["label"].split(" ")[0], kwargs["color"]))
+        return plot(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", recording_plot)
+    empty = pd.DataFrame({"timesteps": pd.Series(dtype=float)})
+    evals = pd.DataFrame({"timesteps": [0, 100, 200], "mean_return": [0.0, 1.0, 2.0]})
+    run = report.Run(Path("x"), {"n_timesteps": 200}, "done", 200, {}, evals, empty, empty)
+    runs = {"Task1-v0": {"b": [run, run]}, "Task2-v0": {"a": [run, run], "b": [run, run]}}
+    assert report.plot_panels(runs, "mean_return", lambda r: r.evals, "return", tmp_path / "f.png", reps=20)
+    colours = {}
+    for variant, colour in drawn:
+        assert colours.setdefault(variant, colour) == colour, f"{variant} drawn in two colours"
+    assert len(drawn) == 3 and colours["a"] != colours["b"]
+
+
 def fake_run(root: Path, grid: str, env_id: str, variant: str, seed: int, curve: list[float], step: int, done: bool) -> None:
     spec = {
         "grid": grid,
