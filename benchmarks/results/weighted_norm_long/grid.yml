@@ -8,17 +8,18 @@
 # minibatch, as eq. (12) weights each sample by w) kept the std at 0.21-0.31 against 0.18-0.21 with
 # SB3's plain mean, and the KL near PPO's. Returns at 300k did not separate. This grid measures it at
 # the full budget, on the same seeds as main.yml, so main/offppo (plain mean) and main/ppo are the
-# reference rows.
+# reference rows. Ant-v4 (added in session 12) is where main.yml's narrowing is strongest: std 0.04-0.05
+# against PPO's 0.09-0.11, late KL 0.61-1.41 against 0.18-0.28, and the final return IQM 197 against 730.
 #   python -m benchmarks.runner benchmarks/grids/weighted_norm_long.yml --jobs 2
 name: weighted_norm_long
 description: >-
-  HalfCheetah-v4 and Walker2d-v4 at 1M steps, the paper's settings and OffPolicyPPO's defaults (replay
+  HalfCheetah-v4, Walker2d-v4 and Ant-v4 at 1M steps, the paper's settings and OffPolicyPPO's defaults (replay
   of 2 rollouts, K uniformly drawn samples per update, the paper's advantage, no weight cap) with the
   advantages centred on their w-weighted mean (advantage_normalization weighted). Reference rows
   main/offppo (SB3's plain mean) and main/ppo: main.yml's runs on the same seeds.
 hyperparams_dir: hyperparams
 reference: {main: [offppo, ppo]}
-envs: [HalfCheetah-v4, Walker2d-v4]
+envs: [HalfCheetah-v4, Walker2d-v4, Ant-v4]
 seeds: [0, 1, 2, 3, 4]
 n_timesteps: 1000000
 eval_freq: 10000
