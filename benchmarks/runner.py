@@ -434,8 +434,27 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else ``platform.processor()``)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def collect_versions() -> dict[str, Any]:
-    versions: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform()}
+    """Package versions, git commit, and the CPU with the instruction set torch dispatches to.
+
+    The same seed gives the same run bit for bit on one machine, but not across machines: torch picks
+    its CPU kernels by instruction set (``torch.backends.cpu.get_cpu_capability()``), and their last-bit
+    differences grow into different trajectories. Recording the CPU says which runs can be compared step
+    by step.
+    """
+    versions: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform(), "cpu": cpu_model()}
     for mod in ("numpy", "torch", "gymnasium", "mujoco", "stable_baselines3", "sb3_contrib", "rl_zoo3", "sb3_offppo"):
         try:
             versions[mod] = getattr(importlib.import_module(mod), "__version__", "unknown")
@@ -444,6 +463,12 @@ def collect_versions() -> dict[str, Any]:
     status = _git("status", "--porcelain")
     versions["git_commit"] = _git("rev-parse", "HEAD")
     versions["git_dirty"] = bool(status) if status is not None else None
+    try:
+        import torch as th
+
+        versions["torch_cpu_capability"] = th.backends.cpu.get_cpu_capability()
+    except Exception:  # as for a missing package: recorded, not fatal
+        versions["torch_cpu_capability"] = None
     return versions
 
 
@@ -889,10 +914,13 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     ckpt = find_checkpoint(run_dir)
     meta_path = run_dir / "meta.json"
     meta = read_json(meta_path) if meta_path.exists() else {"attempts": []}
-    meta.update(versions=collect_versions(), host=socket.gethostname(), cwd=os.getcwd())
+    versions = collect_versions()
+    # meta["versions"] is the latest attempt's; each attempt keeps its own, so a run resumed on another
+    # machine still says where its first steps ran.
+    meta.update(versions=versions, host=socket.gethostname(), cwd=os.getcwd())
     meta.setdefault("command", command)
     recorder = RunRecorder(run_dir)
-    attempt: dict[str, Any] = {"started_at": _now(), "command": command, "host": socket.gethostname()}
+    attempt: dict[str, Any] = {"started_at": _now(), "command": command, "host": socket.gethostname(), "versions": versions}
 
     if ckpt is None:
         env = make_env(spec, settings, seed=spec.seed)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+import torch as th
 import yaml
 
 from benchmarks import report, runner
@@ -137,6 +138,10 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
         assert all(e["length"] >= 1 and e["return"] == e["length"] for e in episodes)  # CartPole: +1 per step
         meta = json.loads((run_dir / "meta.json").read_text())
         assert meta["versions"]["stable_baselines3"] and meta["versions"]["torch"] and "benchmarks" in meta["command"]
+        # The CPU and torch's kernel set: the same seed reproduces a run bit for bit only on the same ones.
+        assert meta["versions"]["cpu"] and meta["versions"]["cpu"] != "unknown"
+        assert meta["versions"]["torch_cpu_capability"] == th.backends.cpu.get_cpu_capability()
+        assert [a["versions"] for a in meta["attempts"]] == [meta["versions"]]
         assert json.loads((run_dir / "spec.json").read_text())["seed"] == seed
     seeds_returns = [
         [e["return"] for e in runner.read_csv_rows(results / "tiny/CartPole-v1/ppo" / f"seed_{s}/episodes.csv")]
@@ -284,6 +289,8 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     first, second = attempts(run_dir)
     assert first["from_timesteps"] == 0 and "ended_at" not in first  # killed
     assert second["from_timesteps"] == ckpt
+    # Each attempt keeps the versions and CPU it ran with (the second did not overwrite the first's).
+    assert first["versions"]["git_commit"] == second["versions"]["git_commit"] and first["versions"]["cpu"]
     if algo != "ppo":
         assert second["replay_buffer_size"] > 0  # the replay came back, not an empty buffer
     for name, rows in before.items():
