@@ -434,16 +434,51 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo`` on Linux, else ``platform.processor()``)."""
+# The instruction-set extensions that decide which MKL, oneDNN and MuJoCo kernels run (a VM's model name is
+# often just "Intel(R) Xeon(R) Processor", so the model alone does not tell two machines apart).
+SIMD_FLAGS = (
+    "sse4_2",
+    "avx",
+    "avx2",
+    "fma",
+    "avx512f",
+    "avx512bw",
+    "avx512vl",
+    "avx512_vnni",
+    "avx512_bf16",
+    "avx512_fp16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+    "asimd",
+    "sve",
+)
+
+
+def _cpuinfo_field(name: str) -> str | None:
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
             for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                key, _, value = line.partition(":")
+                if key.strip() == name:
+                    return value.strip()
     except OSError:
         pass
-    return platform.processor() or "unknown"
+    return None
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else ``platform.processor()``)."""
+    return _cpuinfo_field("model name") or platform.processor() or "unknown"
+
+
+def cpu_simd_flags() -> str | None:
+    """The CPU's :data:`SIMD_FLAGS`, space-separated (Linux ``/proc/cpuinfo``; None elsewhere)."""
+    flags = _cpuinfo_field("flags") or _cpuinfo_field("Features")  # x86 / aarch64
+    if flags is None:
+        return None
+    present = set(flags.split())
+    return " ".join(f for f in SIMD_FLAGS if f in present)
 
 
 def collect_versions() -> dict[str, Any]:
@@ -454,7 +489,12 @@ def collect_versions() -> dict[str, Any]:
     differences grow into different trajectories. Recording the CPU says which runs can be compared step
     by step.
     """
-    versions: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform(), "cpu": cpu_model()}
+    versions: dict[str, Any] = {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu": cpu_model(),
+        "cpu_simd": cpu_simd_flags(),
+    }
     for mod in ("numpy", "torch", "gymnasium", "mujoco", "stable_baselines3", "sb3_contrib", "rl_zoo3", "sb3_offppo"):
         try:
             versions[mod] = getattr(importlib.import_module(mod), "__version__", "unknown")

@@ -343,6 +343,55 @@ def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     assert runner.run_status(run_dir) == ("new", 0)
 
 
+def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from benchmarks import recheck
+
+    tiny_offppo = {**TINY_PPO, "replay_rollouts": 2, "normalize": True, "policy_kwargs": "dict(net_arch=[16])"}
+    grid = write_grid(
+        tmp_path,
+        "re",
+        {
+            "ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO},
+            # VecNormalize: the recheck must restore the final observation statistics, as the run's evaluation had them.
+            "offppo": {"algo": "offppo", "hyperparams": None, "envs": ["Pendulum-v1"], "overrides": tiny_offppo},
+        },
+        seeds=[1],
+        n_eval_episodes=3,
+    )
+    results = tmp_path / "results"
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    ppo_run = results / "re" / "CartPole-v1" / "ppo" / "seed_1"
+    offppo_run = results / "re" / "Pendulum-v1" / "offppo" / "seed_1"
+    assert (offppo_run / "final_vecnormalize.pkl").exists()
+
+    for run in (ppo_run, offppo_run):
+        result = recheck.recheck_run(run)
+        last = pd.read_csv(run / "evals.csv", dtype={"returns": str}).iloc[-1]
+        assert result["match"] and result["timesteps"] == last["timesteps"] == 1536
+        assert result["now"] == result["recorded"] == last["returns"].split(";") and len(result["now"]) == 3
+        assert result["trained_on"] == result["this_cpu"] != "unknown"  # the runner recorded this machine
+    assert recheck.main([str(results)]) == 0  # a folder: every finished run below it
+    assert capsys.readouterr().out.count(": same at 1536 steps") == 2
+
+    # Other recorded returns (as another machine's run would have) are reported, with exit status 1.
+    evals = (offppo_run / "evals.csv").read_text().splitlines()
+    header, fields = evals[0].split(","), evals[-1].split(",")
+    fields[header.index("returns")] = ";".join(["-1.000"] * 3)
+    (offppo_run / "evals.csv").write_text("\n".join([*evals[:-1], ",".join(fields)]) + "\n")
+    assert not recheck.recheck_run(offppo_run)["match"]
+    assert recheck.main([str(offppo_run)]) == 1
+    assert ": DIFFERENT at 1536 steps" in capsys.readouterr().out
+
+    # Not a finished run: a clear error naming the parameter.
+    (ppo_run / "done.json").unlink()
+    with pytest.raises(ValueError, match="run_dir must be a finished run"):
+        recheck.recheck_run(ppo_run)
+    with pytest.raises(ValueError, match="paths hold no finished run"):
+        recheck.main([str(tmp_path / "nothing_here")])
+
+
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="ray is not installed (pip install sb3-offppo[ray])")
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
