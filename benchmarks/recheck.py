@@ -6,9 +6,10 @@
 The runner's last evaluation of a run uses the final model and the evaluation seed
 ``EVAL_SEED_OFFSET + 1000 * seed + k``, ``k`` the number of evaluations before it. Evaluating
 ``final_model.zip`` (with ``final_vecnormalize.pkl``'s statistics, if the run normalised) again with that seed
-gives the same returns bit for bit on a machine like the one that trained it, and other returns on another:
-MKL and MuJoCo pick their kernels by instruction set (benchmarks/README.md, "Reproducible on one machine,
-not across machines"). Each run's ``meta.json`` names the CPU it ran on, where the runner recorded it.
+gives the same returns bit for bit on a machine like the one that trained it, and can give others on another
+(likely because MKL, torch's matrix library, picks its kernels by instruction set; benchmarks/README.md,
+"Reproducible on one machine, not across machines"). Each run's ``meta.json`` names the CPU it ran on, where
+the runner recorded it.
 
 Prints one line per run and exits with 0 if every run re-evaluates to its recorded returns, 1 otherwise.
 """

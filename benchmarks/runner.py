@@ -434,7 +434,7 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
-# The instruction-set extensions that decide which MKL, oneDNN and MuJoCo kernels run (a VM's model name is
+# The instruction-set extensions by which MKL (torch's matrix products) and other native code pick kernels (a VM's model name is
 # often just "Intel(R) Xeon(R) Processor", so the model alone does not tell two machines apart).
 SIMD_FLAGS = (
     "sse4_2",
@@ -484,9 +484,9 @@ def cpu_simd_flags() -> str | None:
 def collect_versions() -> dict[str, Any]:
     """Package versions, git commit, and the CPU with the instruction set torch dispatches to.
 
-    The same seed gives the same run bit for bit on one machine, but not across machines: torch picks
-    its CPU kernels by instruction set (``torch.backends.cpu.get_cpu_capability()``), and their last-bit
-    differences grow into different trajectories. Recording the CPU says which runs can be compared step
+    The same seed gives the same run bit for bit on one machine, but not across machines: MKL, torch's
+    matrix library, picks its kernels by instruction set, and their last-bit differences grow into
+    different trajectories (torch's own elementwise kernels follow ``torch.backends.cpu.get_cpu_capability()``). Recording the CPU says which runs can be compared step
     by step.
     """
     versions: dict[str, Any] = {
