@@ -434,8 +434,9 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
-# The instruction-set extensions by which MKL (torch's matrix products) and other native code pick kernels (a VM's model name is
-# often just "Intel(R) Xeon(R) Processor", so the model alone does not tell two machines apart).
+# The instruction-set extensions by which MKL (torch's matrix products) and other native code pick their
+# kernels. A VM's model name is often just "Intel(R) Xeon(R) Processor": the model alone does not tell two
+# machines apart.
 SIMD_FLAGS = (
     "sse4_2",
     "avx",
@@ -486,8 +487,8 @@ def collect_versions() -> dict[str, Any]:
 
     The same seed gives the same run bit for bit on one machine, but not across machines: MKL, torch's
     matrix library, picks its kernels by instruction set, and their last-bit differences grow into
-    different trajectories (torch's own elementwise kernels follow ``torch.backends.cpu.get_cpu_capability()``). Recording the CPU says which runs can be compared step
-    by step.
+    different trajectories. Torch's own elementwise kernels follow ``get_cpu_capability()``. Recording the
+    CPU says which runs can be compared step by step.
     """
     versions: dict[str, Any] = {
         "python": sys.version.split()[0],
