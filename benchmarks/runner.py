@@ -870,6 +870,10 @@ def run_status(run_dir: Path) -> tuple[str, int]:
 # One run
 
 
+class RunBusyError(RuntimeError):
+    """Another live process holds the run's lock: the run is not ours to start, and not a failure of the run."""
+
+
 @contextlib.contextmanager
 def run_lock(run_dir: Path) -> Any:
     """Refuse to run a folder that a live process on this host is running; take over stale locks."""
@@ -879,9 +883,9 @@ def run_lock(run_dir: Path) -> Any:
         with contextlib.suppress(OSError, ValueError, KeyError):
             owner = read_json(lock)
             if owner["host"] == host and owner["pid"] != pid and _pid_alive(int(owner["pid"])):
-                raise RuntimeError(f"{run_dir} is being run by pid {owner['pid']}")
+                raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}")
             if owner["host"] != host and time.time() - lock.stat().st_mtime < 24 * 3600:
-                raise RuntimeError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)")
+                raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)")
     atomic_write_json(lock, {"host": host, "pid": pid, "since": _now()})
     try:
         yield
@@ -1109,6 +1113,9 @@ def _guarded(fn: Callable[..., str], spec: RunSpec, results_root: Path, *args: A
 
 
 def _failure(spec: RunSpec, results_root: Path, exc: BaseException) -> str:
+    if isinstance(exc, RunBusyError):  # Ray's task error is an instance of its cause too
+        # No error.txt: the folder belongs to the process that holds the lock, and its run is fine.
+        return f"{spec.run_dir}: busy, not started here ({exc})"
     run_dir = results_root / spec.run_dir
     text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     if run_dir.exists():

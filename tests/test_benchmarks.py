@@ -343,6 +343,26 @@ def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     assert runner.run_status(run_dir) == ("new", 0)
 
 
+def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    grid = write_grid(tmp_path, "busy", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    results = tmp_path / "results"
+    _, (spec,) = runner.load_grid(grid)
+    run_dir = results / spec.run_dir
+    run_dir.mkdir(parents=True)
+    owner = {"host": socket.gethostname(), "pid": os.getppid(), "since": "then"}  # a live process that is not us
+    runner.atomic_write_json(run_dir / "lock", owner)
+    # A second runner on the same grid (two workers given overlapping seeds): busy is no failure of the run.
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert "busy, not started here" in capsys.readouterr().out
+    assert sorted(p.name for p in run_dir.iterdir()) == ["lock"]  # no error.txt, nothing written
+    assert json.loads((run_dir / "lock").read_text()) == owner
+    (run_dir / "lock").unlink()  # the other process finished or died
+    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert (run_dir / "done.json").exists() and not (run_dir / "error.txt").exists()
+
+
 def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
