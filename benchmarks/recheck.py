@@ -59,8 +59,8 @@ def recheck_run(run_dir: Path) -> dict[str, Any]:
     spec = RunSpec.from_dict(read_json(run_dir / "spec.json"))
     with open(run_dir / "evals.csv", newline="", encoding="utf-8") as f:
         evals = list(csv.DictReader(f))  # as text: a single return like "1170.630" must not become 1170.63
-    if not evals:
-        raise ValueError(f"run_dir has no evaluation to compare with: {run_dir}")
+    if not evals or not evals[-1].get("returns"):
+        raise ValueError(f"run_dir has no evaluation with per-episode returns to compare with: {run_dir}")
     last = evals[-1]
 
     th.set_num_threads(1)  # as the runner trains and evaluates

@@ -404,6 +404,12 @@ def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
     assert recheck.main([str(offppo_run)]) == 1
     assert ": DIFFERENT at 1536 steps" in capsys.readouterr().out
 
+    # An evaluation without per-episode returns cannot be compared: said, not guessed.
+    fields[header.index("returns")] = ""
+    (offppo_run / "evals.csv").write_text("\n".join([*evals[:-1], ",".join(fields)]) + "\n")
+    with pytest.raises(ValueError, match="no evaluation with per-episode returns"):
+        recheck.recheck_run(offppo_run)
+
     # Not a finished run: a clear error naming the parameter.
     (ppo_run / "done.json").unlink()
     with pytest.raises(ValueError, match="run_dir must be a finished run"):
