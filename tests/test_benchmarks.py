@@ -356,7 +356,9 @@ def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: 
     # A second runner on the same grid (two workers given overlapping seeds): busy is no failure of the run.
     assert runner.main([str(grid), "--results", str(results)]) == 0
     assert "busy, not started here" in capsys.readouterr().out
-    assert sorted(p.name for p in run_dir.iterdir()) == ["lock"]  # no error.txt, nothing written
+    # No error.txt, no attempt in meta.json; at most the run's own spec.json, the same as the lock holder's.
+    assert set(p.name for p in run_dir.iterdir()) <= {"lock", "spec.json"}
+    assert not (run_dir / "spec.json").exists() or json.loads((run_dir / "spec.json").read_text()) == spec.to_dict()
     assert json.loads((run_dir / "lock").read_text()) == owner
     (run_dir / "lock").unlink()  # the other process finished or died
     assert runner.main([str(grid), "--results", str(results)]) == 0
