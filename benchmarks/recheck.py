@@ -33,6 +33,8 @@ from benchmarks.runner import (
     algo_class,
     cpu_model,
     cpu_simd_flags,
+    evaluation_seed,
+    format_returns,
     make_env,
     preprocess_hyperparams,
     read_json,
@@ -74,14 +76,14 @@ def recheck_run(run_dir: Path) -> dict[str, Any]:
         normalizer.obs_rms = copy.deepcopy(saved.obs_rms)
         normalizer.ret_rms = copy.deepcopy(saved.ret_rms)
     model = algo_class(spec.algo).load(run_dir / "final_model.zip", device="cpu")
-    env.seed(EVAL_SEED_OFFSET + 1000 * spec.seed + len(evals) - 1)
+    env.seed(evaluation_seed(spec.seed, len(evals) - 1))
     returns, _ = evaluate_policy(
         model, env, n_eval_episodes=spec.n_eval_episodes, deterministic=True, return_episode_rewards=True, warn=False
     )
     env.close()
 
     # Compared as the runner writes them (benchmarks.runner: "returns", 3 decimals), text against text.
-    now = [f"{r:.3f}" for r in np.asarray(returns, dtype=float)]
+    now = format_returns(np.asarray(returns, dtype=float)).split(";")
     recorded = last["returns"].split(";")
     match = now == recorded
     attempts = read_json(run_dir / "meta.json").get("attempts", []) if (run_dir / "meta.json").exists() else []

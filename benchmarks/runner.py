@@ -82,6 +82,16 @@ KILL_ENV_VAR = "SB3_OFFPPO_BENCH_KILL_AT"
 EVAL_SEED_OFFSET = 1_000_000  # eval episodes never share env seeds with training
 
 
+def evaluation_seed(run_seed: int, n_evals_before: int) -> int:
+    """The env seed of a run's evaluation number ``n_evals_before`` (0-based): the same whether or not it resumed."""
+    return EVAL_SEED_OFFSET + 1000 * run_seed + n_evals_before
+
+
+def format_returns(returns: Any) -> str:
+    """Per-episode returns as ``evals.csv`` keeps them: 3 decimals, ``;``-separated."""
+    return ";".join(f"{r:.3f}" for r in returns)
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Atomic files
 
@@ -728,7 +738,7 @@ def _make_callback_class() -> type[Any]:
             if self.model.get_vec_normalize_env() is not None:
                 sync_envs_normalization(self.training_env, self.eval_env)
             # Each evaluation has its own seed, so it is the same whether or not the run was resumed.
-            self.eval_env.seed(EVAL_SEED_OFFSET + 1000 * self.spec.seed + self.n_evals)
+            self.eval_env.seed(evaluation_seed(self.spec.seed, self.n_evals))
             returns, lengths = evaluate_policy(
                 self.model,
                 self.eval_env,
@@ -749,7 +759,7 @@ def _make_callback_class() -> type[Any]:
                     "max_return": float(rets.max()),
                     "mean_length": float(np.mean(lengths)),
                     "n_episodes": len(rets),
-                    "returns": ";".join(f"{r:.3f}" for r in rets),
+                    "returns": format_returns(rets),
                 }
             )
             self.n_evals += 1
