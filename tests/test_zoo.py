@@ -342,6 +342,9 @@ def test_pip_installed_console_scripts_and_modules(tmp_path: Path) -> None:
     output = run([target / "bin" / "offppo-train", *cartpole, "-n", "256"], cwd=elsewhere, pythonpath=target)
     assert "Loading hyperparameters from: " + str(target / "sb3_offppo" / "hyperparams" / "offppo.yml") in output
     assert (elsewhere / "logs" / "offppo" / "CartPole-v1_1" / "CartPole-v1.zip").is_file()
-    enjoy = ["--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "200"]
+    # rl-zoo3's enjoy prints "Mean reward:" only once an episode has ended. CartPole-v1 truncates at 500
+    # steps, so 600 steps end one whatever the briefly trained policy does (with 200, a policy that
+    # happened to balance the pole for 200 steps printed nothing).
+    enjoy = ["--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "600"]
     output = run([sys.executable, "-m", "sb3_offppo.enjoy", *enjoy], cwd=elsewhere, pythonpath=target)
     assert "Mean reward:" in output
