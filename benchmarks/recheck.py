@@ -28,14 +28,13 @@ from typing import Any
 import numpy as np
 
 from benchmarks.runner import (
-    EVAL_SEED_OFFSET,
     RunSpec,
     algo_class,
     cpu_model,
     cpu_simd_flags,
     evaluation_seed,
     format_returns,
-    make_env,
+    make_eval_env,
     preprocess_hyperparams,
     read_json,
 )
@@ -67,7 +66,7 @@ def recheck_run(run_dir: Path) -> dict[str, Any]:
 
     th.set_num_threads(1)  # as the runner trains and evaluates
     _, settings = preprocess_hyperparams(spec)
-    env = make_env(spec, settings, seed=EVAL_SEED_OFFSET + spec.seed, eval_env=True)
+    env = make_eval_env(spec, settings)
     normalizer = unwrap_vec_normalize(env)
     if normalizer is not None:
         # The runner syncs the eval env's statistics from the training env before each evaluation.

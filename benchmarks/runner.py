@@ -407,6 +407,11 @@ def algo_class(algo: str) -> type[Any]:
     return getattr(importlib.import_module(module), name)
 
 
+def make_eval_env(spec: RunSpec, settings: EnvSettings) -> Any:
+    """The run's evaluation env (each evaluation reseeds it with :func:`evaluation_seed`)."""
+    return make_env(spec, settings, seed=EVAL_SEED_OFFSET + spec.seed, eval_env=True)
+
+
 def make_env(spec: RunSpec, settings: EnvSettings, seed: int, eval_env: bool = False) -> Any:
     """Vectorised env with Monitor (true episode returns), the zoo's wrappers and, if asked, VecNormalize."""
     from stable_baselines3.common.env_util import make_vec_env
@@ -1008,7 +1013,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     meta["attempts"].append(attempt)
     atomic_write_json(meta_path, meta)
 
-    eval_env = make_env(spec, settings, seed=EVAL_SEED_OFFSET + spec.seed, eval_env=True)
+    eval_env = make_eval_env(spec, settings)
     callback = _make_callback_class()(spec, run_dir, root, recorder, clock, eval_env, deadline, start_timesteps)
     # learn() counts from the loaded num_timesteps; with nothing left it only runs the final evaluation.
     remaining = max(spec.n_timesteps - model.num_timesteps, 0)
