@@ -1,6 +1,19 @@
 # Ablations of what the paper leaves open (issue 4, run 2; DESIGN.md section 4), one factor at a
 # time from a pinned base, so the results stay readable after OffPolicyPPO's defaults change.
 #   python -m benchmarks.runner benchmarks/grids/ablations.yml --jobs 2
+#
+# The rule that decides OffPolicyPPO's defaults from this grid, written on 2026-12-15 before any of
+# its runs existed (the defaults now come from ablations_short: replay of 2 rollouts, sampling
+# "uniform", advantage "paper", no weight cap). The measure is the IQM of the mean evaluation return
+# over training, with its 95% bootstrap CI, over seeds 0-4 (`python -m benchmarks.report`).
+# - Replay size: 2 rollouts stays unless another size's CI lies wholly above offppo_replay2's on
+#   both Hopper-v4 and Walker2d-v4.
+# - Sampling, advantage and weight cap: each alternative is measured against offppo_base (the one
+#   factor differs). It replaces the default only if its CI lies wholly above offppo_base's on both
+#   tasks, and no run of it diverges.
+# - A change that passes is adopted only after a 1M-step check on Hopper-v4 of main.yml's settings
+#   with it, because sampling "all" led at 100k steps and then diverged at 1M.
+# - Short of that, the defaults stay, and the report says which differences the intervals leave open.
 name: ablations
 description: >-
   One factor at a time from the base offppo_base (replay of 4 rollouts, uniformly drawn segments of
