@@ -10,7 +10,8 @@ Every run writes into ``<results>/<grid>/<env>/<variant>/seed_<k>/``:
 
 - ``spec.json``: the fully resolved run (algorithm, hyperparameters after overrides, budget, eval settings);
   re-running with a different spec for the same folder is refused instead of mixing two experiments.
-- ``meta.json``: exact versions, git commit, host, command line, and a log of every start/resume.
+- ``meta.json``: exact versions, git commit (``git_dirty``: the tree outside ``benchmarks/results`` differs from
+  it), host, command line, and a log of every start/resume.
 - ``episodes.csv``: ``timesteps, return, length, wall_s`` of every finished training episode (Monitor).
 - ``evals.csv``: periodic deterministic evaluations on a separate env (``mean_return`` ... ``returns``).
 - ``updates.csv``: per-update diagnostics: ``kl_pi_old_pi_new`` (exact KL between the policy before and
@@ -60,7 +61,8 @@ import numpy as np
 import yaml
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_RESULTS = REPO_ROOT / "benchmarks" / "results"
+RESULTS_IN_REPO = "benchmarks/results"  # relative to REPO_ROOT, as git pathspecs take it
+DEFAULT_RESULTS = REPO_ROOT / RESULTS_IN_REPO
 
 #: algorithm name -> "module:Class", imported only when a run needs it (OffPolicyPPO may not exist yet).
 ALGOS: dict[str, str] = {
@@ -516,7 +518,9 @@ def collect_versions() -> dict[str, Any]:
             versions[mod] = getattr(importlib.import_module(mod), "__version__", "unknown")
         except Exception:  # a missing or broken optional package is recorded, not fatal
             versions[mod] = None
-    status = _git("status", "--porcelain")
+    # git_dirty: does the code differ from git_commit? The committed result folders are left out: runs
+    # beside this one write into them, and counting those made every run of a busy machine "dirty".
+    status = _git("status", "--porcelain", "--", ".", f":(exclude){RESULTS_IN_REPO}")
     versions["git_commit"] = _git("rev-parse", "HEAD")
     versions["git_dirty"] = bool(status) if status is not None else None
     try:

@@ -174,6 +174,29 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     assert "| CartPole-v1 | ppo | 1 |" not in text and "| CartPole-v1 | ppo | 0 |" in text
 
 
+def test_git_dirty_ignores_the_result_folders_but_not_the_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Runs beside this one write into benchmarks/results; only a change to the code makes a run "dirty"."""
+    repo = tmp_path / "repo"
+    (repo / "benchmarks" / "results" / "grid").mkdir(parents=True)
+    (repo / "code.py").write_text("x = 1\n")
+    (repo / "benchmarks" / "results" / "grid" / "done.json").write_text("{}\n")
+    git = ["git", "-c", "user.email=t@t", "-c", "user.name=t", "-c", "commit.gpgsign=false"]
+    subprocess.run([*git, "init", "-q"], cwd=repo, check=True)
+    subprocess.run([*git, "add", "."], cwd=repo, check=True)
+    subprocess.run([*git, "commit", "-qm", "init"], cwd=repo, check=True)
+    monkeypatch.setattr(runner, "REPO_ROOT", repo)
+    assert runner.collect_versions()["git_dirty"] is False
+    # another run writing: a new result file and a committed one appended to
+    (repo / "benchmarks" / "results" / "grid" / "evals.csv").write_text("timesteps\n")
+    (repo / "benchmarks" / "results" / "grid" / "done.json").write_text('{"a": 1}\n')
+    assert runner.collect_versions()["git_dirty"] is False
+    (repo / "code.py").write_text("x = 2\n")
+    assert runner.collect_versions()["git_dirty"] is True
+    subprocess.run([*git, "checkout", "-q", "code.py"], cwd=repo, check=True)
+    (repo / "new_module.py").write_text("y = 1\n")
+    assert runner.collect_versions()["git_dirty"] is True
+
+
 def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path) -> None:
     """Runs whose done.json predates the digests still show a restored partial snapshot as corrupted:
     each CSV must keep the row count done.json recorded."""
