@@ -5,10 +5,11 @@
 # final std is 0.153 (PPO 0.164), with the default's 2 rollouts 0.109 (main/offppo). This grid asks
 # whether the effect grows with the data's age at a fixed advantage and a fixed amount of data per
 # update: a replay of 4 rollouts, drawn uniformly, K = n_steps samples per update (each transition is
-# still used once per update on average, but up to 3 rollouts old, so the weights spread further).
+# still drawn in one update on average over its stay, but up to 3 rollouts old, so the weights spread further).
 # Decision rule, written before any run: the narrowing "grows with age" if the median final std of
 # offppo_replay4 is below main/offppo's median (0.109); if it lies between 0.109 and
 # narrowing_cause/offppo_replay1_paper's median (0.153), age beyond one rollout does not deepen it.
+# Above 0.153 the 4-rollout replay would not narrow at all, against narrowing_cause's finding.
 # Mann-Whitney U (two-sided) against main/offppo's five final stds says how clear either is.
 #   python -m benchmarks.runner benchmarks/grids/narrowing_age.yml --jobs 2
 name: narrowing_age
