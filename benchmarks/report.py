@@ -674,10 +674,11 @@ class ReportBuilder:
                 n = scores[variant].shape[0]
                 budget = by_variant[variant][0].spec["n_timesteps"]
                 ci = f"[{lo:.0f}, {hi:.0f}]" if n >= 2 else "(no CI, n=1)"
-                n_diverged = sum(diverged_at(r) is not None for r in by_variant[variant])
-                note = f", {n_diverged} diverged" if n_diverged else ""
-                any_diverged = any_diverged or n_diverged > 0
-                cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n}{note} at {budget / 1000:g}k steps"
+                # The budget is the planned one; a diverged run stopped earlier, at the step given here.
+                stops = sorted(at for at in (diverged_at(r) for r in by_variant[variant]) if at is not None)
+                note = f"; {len(stops)} diverged (at {', '.join(f'{at / 1000:.3g}k' for at in stops)})" if stops else ""
+                any_diverged = any_diverged or bool(stops)
+                cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n} at {budget / 1000:g}k steps{note}"
         rows = [[v, *(cells.get((e, v), "not run") for e in finished)] for v in variants]
         if any_diverged:
             lines += [
