@@ -676,9 +676,7 @@ class ReportBuilder:
                 ci = f"[{lo:.0f}, {hi:.0f}]" if n >= 2 else "(no CI, n=1)"
                 # The budget is the planned one; a diverged run stopped earlier, at the step given here.
                 stops = sorted(at for at in (diverged_at(r) for r in by_variant[variant]) if at is not None)
-                # Whole thousands as elsewhere in the tables; one decimal only for a tiny test run.
-                stops_k = ", ".join(f"{at / 1000:.0f}k" if at >= 10_000 else f"{at / 1000:.1f}k" for at in stops)
-                note = f"; {len(stops)} diverged (at {stops_k})" if stops else ""
+                note = f"; {len(stops)} diverged (at {', '.join(map(_steps, stops))})" if stops else ""
                 any_diverged = any_diverged or bool(stops)
                 cells[(env_id, variant)] = f"{iqm:.0f} {ci} n={n} at {budget / 1000:g}k steps{note}"
         rows = [[v, *(cells.get((e, v), "not run") for e in finished)] for v in variants]

@@ -240,7 +240,7 @@ def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monke
     text = out.read_text()
     assert "| offppo | 1/1 done (1 diverged) |" in text
     assert "| CartPole-v1 | offppo | 0 | 512 (diverged) |" in text
-    assert "n=1 at 1.5k steps; 1 diverged (at 0.5k)" in text
+    assert "n=1 at 1.5k steps; 1 diverged (at 1k)" in text
     assert "Seeds finished (what every statistic below uses): offppo on CartPole-v1: 0." in text
 
 
