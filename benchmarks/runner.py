@@ -10,7 +10,7 @@ Every run writes into ``<results>/<grid>/<env>/<variant>/seed_<k>/``:
 
 - ``spec.json``: the fully resolved run (algorithm, hyperparameters after overrides, budget, eval settings);
   re-running with a different spec for the same folder is refused instead of mixing two experiments.
-- ``meta.json``: exact versions, git commit (``git_dirty``: the tree outside ``benchmarks/results`` differs from
+- ``meta.json``: exact versions, git commit (``git_dirty``: the tree outside the results root differs from
   it), host, command line, and a log of every start/resume.
 - ``episodes.csv``: ``timesteps, return, length, wall_s`` of every finished training episode (Monitor).
 - ``evals.csv``: periodic deterministic evaluations on a separate env (``mean_return`` ... ``returns``).
@@ -499,7 +499,21 @@ def cpu_simd_flags() -> str | None:
     return " ".join(f for f in SIMD_FLAGS if f in present)
 
 
-def collect_versions() -> dict[str, Any]:
+def _results_pathspecs(results_root: Path | None) -> list[str]:
+    """Git pathspecs that leave the result folders out of ``git_dirty``: the default root, and
+    ``results_root`` (a ``--results`` folder) where it lies inside the repository."""
+    excluded = [RESULTS_IN_REPO]
+    if results_root is not None:
+        try:
+            rel = Path(results_root).resolve().relative_to(REPO_ROOT.resolve()).as_posix()
+        except ValueError:  # outside the repository: git does not see it
+            rel = None
+        if rel is not None and rel not in (".", RESULTS_IN_REPO):
+            excluded.append(rel)
+    return [f":(exclude){rel}" for rel in excluded]
+
+
+def collect_versions(results_root: Path | None = None) -> dict[str, Any]:
     """Package versions, git commit, and the CPU with the instruction set torch dispatches to.
 
     The same seed gives the same run bit for bit on one machine, but not across machines: MKL, torch's
@@ -520,7 +534,7 @@ def collect_versions() -> dict[str, Any]:
             versions[mod] = None
     # git_dirty: does the code differ from git_commit? The committed result folders are left out: runs
     # beside this one write into them, and counting those made every run of a busy machine "dirty".
-    status = _git("status", "--porcelain", "--", ".", f":(exclude){RESULTS_IN_REPO}")
+    status = _git("status", "--porcelain", "--", ".", *_results_pathspecs(results_root))
     versions["git_commit"] = _git("rev-parse", "HEAD")
     versions["git_dirty"] = bool(status) if status is not None else None
     try:
@@ -978,7 +992,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
     ckpt = find_checkpoint(run_dir)
     meta_path = run_dir / "meta.json"
     meta = read_json(meta_path) if meta_path.exists() else {"attempts": []}
-    versions = collect_versions()
+    versions = collect_versions(root)
     # meta["versions"] is the latest attempt's; each attempt keeps its own, so a run resumed on another
     # machine still says where its first steps ran.
     meta.update(versions=versions, host=socket.gethostname(), cwd=os.getcwd())

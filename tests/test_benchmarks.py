@@ -195,6 +195,13 @@ def test_git_dirty_ignores_the_result_folders_but_not_the_code(tmp_path: Path, m
     subprocess.run([*git, "checkout", "-q", "code.py"], cwd=repo, check=True)
     (repo / "new_module.py").write_text("y = 1\n")
     assert runner.collect_versions()["git_dirty"] is True
+    (repo / "new_module.py").unlink()
+    # a --results root elsewhere in the repository is left out too, when the run names it
+    (repo / "my_results" / "grid").mkdir(parents=True)
+    (repo / "my_results" / "grid" / "evals.csv").write_text("timesteps\n")
+    assert runner.collect_versions()["git_dirty"] is True
+    assert runner.collect_versions(repo / "my_results")["git_dirty"] is False
+    assert runner.collect_versions(tmp_path / "outside")["git_dirty"] is True
 
 
 def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path) -> None:
