@@ -439,28 +439,41 @@ class ReportBuilder:
     def with_references(self, grid: str) -> tuple[dict[str, dict[str, list[Run]]], list[str]]:
         """The grid's finished runs plus those of the runs it names under ``reference: {grid: [variants]}``
         (labelled ``grid/variant``, same envs), so that an ablation is read beside its baselines; and the
-        variant labels in table order."""
+        variant labels in table order.
+
+        A reference keeps only the seeds this grid itself defines on that env: the referenced grid may
+        grow more seeds later (main.yml runs 0-9, its ablations 0-4), and a baseline over other seeds
+        than the variants beside it would make the comparison unpaired without saying so."""
         g = self.grids[grid]
         finished = self.finished(grid)
         variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
+        own_seeds: dict[str, set[int]] = {}
+        for env_id, _, seed in expected_runs(g):
+            own_seeds.setdefault(env_id, set()).add(seed)
         for other, other_variants in (g.get("reference") or {}).items():
             other_finished = self.finished(other) if other in self.grids else {}
             for variant in other_variants:
                 label = f"{other}/{variant}"
                 variants.append(label)
                 for env_id, by_variant in finished.items():
-                    by_variant[label] = other_finished.get(env_id, {}).get(variant, [])
+                    runs = other_finished.get(env_id, {}).get(variant, [])
+                    by_variant[label] = [r for r in runs if r.spec["seed"] in own_seeds.get(env_id, set())]
         return finished, variants
 
     def status_cell(self, grid: str, env_id: str, variant: str) -> str:
         """'not run', or 'k/n done' plus diverged, corrupted and unfinished runs."""
+        seeds: set[int] | None = None  # None: every seed; for a reference, only this grid's (with_references)
         if "/" in variant:  # a reference to another grid's variant
+            seeds = {s for e, _, s in expected_runs(self.grids[grid]) if e == env_id}
             other, variant = variant.split("/", 1)
             if other not in self.grids:
                 return "not run"
             grid = other
         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
         runs = [r for r in self.runs if r.key == (grid, env_id, variant)]
+        if seeds is not None:
+            expected = [s for s in expected if s in seeds]
+            runs = [r for r in runs if r.spec["seed"] in seeds]
         done = [r for r in runs if r.status == "done"]
         corrupted = [r for r in runs if r.status == "corrupted"]
         partial = [r for r in runs if r.status not in ("done", "corrupted")]

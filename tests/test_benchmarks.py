@@ -633,7 +633,7 @@ def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None
     root = tmp_path / "results"
     step = 100_000
     grids = {
-        "main": {"name": "main", "envs": ["Hopper-v4"], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}},
+        "main": {"name": "main", "envs": ["Hopper-v4"], "seeds": [0, 1, 7], "variants": {"ppo": {"algo": "ppo"}}},
         "reuse": {
             "name": "reuse",
             "envs": ["Hopper-v4"],
@@ -647,6 +647,9 @@ def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None
         (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
     for seed in (0, 1):
         fake_run(root, "main", "Hopper-v4", "ppo", seed, [0.0, 1000.0, 2000.0 + seed], step, done=True)
+    # A seed that main has and reuse does not define: it must not enter reuse's reference row, or the
+    # baseline would be read over other seeds than the variants beside it.
+    fake_run(root, "main", "Hopper-v4", "ppo", 7, [0.0, 1000.0, 9000.0], step, done=True)
     fake_run(root, "reuse", "Hopper-v4", "offppo_all", 0, [0.0, 3000.0, 3100.0], step, done=True)
     # A copy of a run folder kept as evidence elsewhere under the root is not a run of its own.
     shutil.copytree(root / "main/Hopper-v4/ppo/seed_0", root / "main/evidence_copy")
@@ -657,6 +660,8 @@ def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None
     assert "| main/ppo | 2000 [2000, 2001] n=2 at 200k steps |" in section
     assert "| offppo_all | 3100 (no CI, n=1) n=1 at 200k steps |" in section
     assert "| Hopper-v4 | main/ppo | 1 |" in section  # every seed of the reference too
+    assert "| Hopper-v4 | main/ppo | 7 |" not in section  # but only the seeds reuse defines
+    assert "| Hopper-v4 | ppo | 7 |" in out.read_text().split("## Grid `main`")[1].split("## Grid")[0]
 
 
 def test_report_renders_with_no_results(tmp_path: Path) -> None:
