@@ -154,6 +154,11 @@ def expected_runs(grid: dict[str, Any]) -> list[tuple[str, str, int]]:
     return out
 
 
+def grid_seeds(grid: dict[str, Any], env_id: str) -> set[int]:
+    """The seeds a grid defines on one env (any variant): what its reference rows are restricted to."""
+    return {seed for e, _, seed in expected_runs(grid) if e == env_id}
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Statistics
 
@@ -447,9 +452,6 @@ class ReportBuilder:
         g = self.grids[grid]
         finished = self.finished(grid)
         variants = list(g["variants"]) or sorted({v for by in finished.values() for v in by})
-        own_seeds: dict[str, set[int]] = {}
-        for env_id, _, seed in expected_runs(g):
-            own_seeds.setdefault(env_id, set()).add(seed)
         for other, other_variants in (g.get("reference") or {}).items():
             other_finished = self.finished(other) if other in self.grids else {}
             for variant in other_variants:
@@ -457,14 +459,15 @@ class ReportBuilder:
                 variants.append(label)
                 for env_id, by_variant in finished.items():
                     runs = other_finished.get(env_id, {}).get(variant, [])
-                    by_variant[label] = [r for r in runs if r.spec["seed"] in own_seeds.get(env_id, set())]
+                    seeds = grid_seeds(g, env_id)
+                    by_variant[label] = [r for r in runs if r.spec["seed"] in seeds]
         return finished, variants
 
     def status_cell(self, grid: str, env_id: str, variant: str) -> str:
         """'not run', or 'k/n done' plus diverged, corrupted and unfinished runs."""
         seeds: set[int] | None = None  # None: every seed; for a reference, only this grid's (with_references)
         if "/" in variant:  # a reference to another grid's variant
-            seeds = {s for e, _, s in expected_runs(self.grids[grid]) if e == env_id}
+            seeds = grid_seeds(self.grids[grid], env_id)
             other, variant = variant.split("/", 1)
             if other not in self.grids:
                 return "not run"
