@@ -19,11 +19,12 @@ Every run writes into ``<results>/<grid>/<env>/<variant>/seed_<k>/``:
 - ``checkpoint/``: model, replay buffer, VecNormalize statistics, RNG state and ``state.json``.
 - ``done.json``: written last; a run is finished if and only if this file exists.
 
-All files are written to ``<name>.tmp`` and moved into place with ``os.replace``; the checkpoint folder is
-built as ``checkpoint.tmp/`` and swapped in whole, ``state.json`` last. CSV rows past the checkpoint are
-dropped on resume, so a killed run continues exactly from its last checkpoint (``num_timesteps``, model,
-optimiser, replay buffer, normalisation statistics and RNG state); the episode in progress at the checkpoint
-is abandoned (the env is reset on resume), so a resumed run is statistically, not bitwise, the same.
+All files are written to a temporary ``<name>.<random>.tmp`` and moved into place with ``os.replace``; the
+checkpoint folder is built as ``checkpoint.tmp/`` and swapped in whole, ``state.json`` last. CSV rows past
+the checkpoint are dropped on resume, so a killed run continues exactly from its last checkpoint
+(``num_timesteps``, model, optimiser, replay buffer, normalisation statistics and RNG state); the episode in
+progress at the checkpoint is abandoned (the env is reset on resume), so a resumed run is statistically, not
+bitwise, the same.
 
 Stopping: SIGINT/SIGTERM, ``--stop-after-minutes`` or a file ``<results>/STOP`` make every running job write a
 checkpoint at its next update boundary and exit; the same command later continues them.
@@ -51,11 +52,12 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import yaml
@@ -98,14 +100,37 @@ def format_returns(returns: Any) -> str:
 # Atomic files
 
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+@contextlib.contextmanager
+def _atomic_open(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
+    """Open a temporary file beside ``path``; on a clean exit, sync it and move it onto ``path``.
+
+    Readers see either the old file or the whole new one. The temporary name is unique per writer
+    (``<name>.<random>.tmp``), so two processes writing the same file at once (two runner commands
+    starting together both copy ``grid.yml``) cannot truncate or move each other's temporary file: the
+    last ``os.replace`` wins with a complete file. On an error the temporary file is removed.
+    """
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    tmp = Path(tmp_name)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the mode open() would have
+        with open(fd, "w", newline=newline, encoding="utf-8") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` so that readers see either the old file or the whole new one."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
+    with _atomic_open(path) as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
@@ -127,14 +152,10 @@ def write_csv_atomic(path: Path, rows: Sequence[dict[str, Any]], first_columns: 
     columns = [c for c in first_columns if any(c in r for r in rows)] or list(first_columns)
     for row in rows:
         columns.extend(k for k in row if k not in columns)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
+    with _atomic_open(path, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def read_csv_rows(path: Path) -> list[dict[str, Any]]:

@@ -174,6 +174,44 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     assert "| CartPole-v1 | ppo | 1 |" not in text and "| CartPole-v1 | ppo | 0 |" in text
 
 
+def test_two_writers_of_one_file_do_not_break_each_other(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two runner commands started together both copy grid.yml into the same results folder. With one fixed
+    # temporary name, the second writer truncated and moved the first one's temporary file, whose
+    # os.replace then raised FileNotFoundError. Here a second write runs inside the first one's fsync,
+    # the point where the first has written its temporary file but not yet moved it.
+    target = tmp_path / "grid.yml"
+    real_fsync = os.fsync
+    interleaved: list[str] = []
+
+    def fsync_with_a_second_writer(fd: int) -> None:
+        real_fsync(fd)
+        if not interleaved:
+            interleaved.append("second")
+            runner.atomic_write_text(target, "second\n")
+
+    monkeypatch.setattr(runner.os, "fsync", fsync_with_a_second_writer)
+    runner.atomic_write_text(target, "first\n")
+    assert interleaved == ["second"]
+    assert target.read_text(encoding="utf-8") == "first\n"  # the last os.replace wins, whole
+    runner.write_csv_atomic(target.with_suffix(".csv"), [{"timesteps": 1, "x": 2.0}])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.csv", "grid.yml"]  # no temporary file left
+
+    # a writer that fails midway leaves the old file and no temporary file
+    monkeypatch.setattr(runner.os, "fsync", real_fsync)
+    class Unwritable:
+        def __str__(self) -> str:
+            raise RuntimeError("cannot format this value")
+
+    with pytest.raises(RuntimeError, match="cannot format"):
+        runner.write_csv_atomic(target, [{"timesteps": 1}, {"timesteps": Unwritable()}])
+    assert target.read_text(encoding="utf-8") == "first\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.csv", "grid.yml"]
+    # the file gets the mode open() would give it, not mkstemp's 0600
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
 def test_git_dirty_ignores_the_result_folders_but_not_the_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Runs beside this one write into benchmarks/results; only a change to the code makes a run "dirty"."""
     repo = tmp_path / "repo"
