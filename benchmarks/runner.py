@@ -100,6 +100,7 @@ def format_returns(returns: Any) -> str:
 # Atomic files
 
 
+# The process umask, read once (os.umask can only be read by setting it), for the mode of atomic writes.
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
@@ -116,8 +117,8 @@ def _atomic_open(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     tmp = Path(tmp_name)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the mode open() would have
         with open(fd, "w", newline=newline, encoding="utf-8") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # mkstemp makes 0600; give the mode open() would give
             yield f
             f.flush()
             os.fsync(f.fileno())
