@@ -931,17 +931,29 @@ class RunBusyError(RuntimeError):
 
 @contextlib.contextmanager
 def run_lock(run_dir: Path) -> Any:
-    """Refuse to run a folder that a live process on this host is running; take over stale locks."""
+    """Refuse to run a folder that a live process on this host is running; take over stale locks.
+
+    A free lock is taken with ``os.link`` of a complete temporary file, which fails if ``lock`` exists: of
+    two runners starting the same run at once exactly one gets it, and a lock is never seen half-written.
+    """
     lock = run_dir / "lock"
     host, pid = socket.gethostname(), os.getpid()
-    if lock.exists():
+    mine = json.dumps({"host": host, "pid": pid, "since": _now()}, indent=2, sort_keys=True) + "\n"
+    fd, tmp_name = tempfile.mkstemp(dir=run_dir, prefix="lock.", suffix=".tmp")
+    try:
+        with open(fd, "w", encoding="utf-8") as f:
+            f.write(mine)
+        os.link(tmp_name, lock)
+    except FileExistsError:
         with contextlib.suppress(OSError, ValueError, KeyError):
             owner = read_json(lock)
             if owner["host"] == host and owner["pid"] != pid and _pid_alive(int(owner["pid"])):
-                raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}")
+                raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}") from None
             if owner["host"] != host and time.time() - lock.stat().st_mtime < 24 * 3600:
-                raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)")
-    atomic_write_json(lock, {"host": host, "pid": pid, "since": _now()})
+                raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)") from None
+        atomic_write_text(lock, mine)  # a stale lock (dead process, or our own): take it over
+    finally:
+        Path(tmp_name).unlink(missing_ok=True)
     try:
         yield
     finally:

@@ -433,6 +433,36 @@ def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: 
     assert (run_dir / "done.json").exists() and not (run_dir / "error.txt").exists()
 
 
+def test_two_runners_starting_one_run_at_once_get_one_lock(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Checking for a lock and then writing one let two runners that start the same run at the same instant
+    # both pass the check and both train into one folder. Here the other runner writes its lock in the
+    # instant before ours is put in place: ours must then be refused, and the other's lock kept.
+    import socket
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    other = {"host": socket.gethostname(), "pid": os.getppid(), "since": "now"}  # a live process that is not us
+    real_link = os.link
+
+    def link_after_another_runner(src: str, dst: str) -> None:
+        runner.atomic_write_json(Path(dst), other)
+        real_link(src, dst)
+
+    monkeypatch.setattr(runner.os, "link", link_after_another_runner)
+    with pytest.raises(runner.RunBusyError, match=f"being run by pid {os.getppid()}"), runner.run_lock(run_dir):
+        pytest.fail("a second lock holder was let in")
+    assert json.loads((run_dir / "lock").read_text()) == other
+    assert [p.name for p in run_dir.iterdir()] == ["lock"]  # no temporary file left
+
+    monkeypatch.setattr(runner.os, "link", real_link)
+    (run_dir / "lock").unlink()  # the other runner finished
+    with runner.run_lock(run_dir):
+        assert json.loads((run_dir / "lock").read_text())["pid"] == os.getpid()
+        with runner.run_lock(run_dir):  # a lock this process left is stale for it and is taken over
+            assert json.loads((run_dir / "lock").read_text())["pid"] == os.getpid()
+    assert not any(run_dir.iterdir())
+
+
 def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
