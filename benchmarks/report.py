@@ -224,6 +224,13 @@ def _steps(steps: float | None) -> str:
     return "not reached" if steps is None else f"{steps / 1000:.0f}k"
 
 
+def _best3(summary: dict[str, Any]) -> str:
+    """The paper's statistic for one side of a comparison; undefined (not "not reached") under 3 seeds."""
+    if summary["n"] < 3:
+        return "undefined (fewer than 3 seeds)"
+    return _steps(summary["best3"])
+
+
 @contextlib.contextmanager
 def _bootstrap_rng(seed: int) -> Iterator[None]:
     """Make an rliable bootstrap repeatable. rliable 1.2's StratifiedBootstrap draws its resampling indices
@@ -633,7 +640,11 @@ class ReportBuilder:
                 verdict = f"tie: median {_steps(ma)} for both"
             else:
                 verdict = f"does not hold: median {_steps(ma)} vs PPO {_steps(mb)}"
-            lines.append(f"- {task} (seeds {sa['n']} vs {sb['n']}): {verdict}.")
+            # The verdict is on medians over all seeds; the counts and the paper's own statistic go beside it,
+            # so a task where the median is "not reached" but a few seeds get there reads as such.
+            counts = f"seeds reaching it {sa['n_reached']}/{sa['n']} vs {sb['n_reached']}/{sb['n']}"
+            best = f"best 3 of N {_best3(sa)} vs {_best3(sb)}"
+            lines.append(f"- {task} (seeds {sa['n']} vs {sb['n']}): {verdict}; {counts}; {best}.")
         return lines
 
     def grid_section(self, grid: str) -> list[str]:

@@ -550,6 +550,10 @@ def test_threshold_statistics_on_known_curves() -> None:
     assert worst["median"] is None and worst["q25"] is None and worst["best3"] is None
     half = report.summarize_times([100.0, None])
     assert half["q25"] is None and half["median"] is None and half["n_reached"] == 1
+    # The claim line's paper-style statistic: "not reached" with 3 or more seeds, undefined under 3.
+    assert report._best3(worst) == "not reached"
+    assert report._best3(report.summarize_times([300e3, None, 100e3, 200e3])) == "200k"
+    assert report._best3(half) == "undefined (fewer than 3 seeds)"
 
 
 def test_update_diagnostics_by_phase_on_known_updates() -> None:
@@ -678,7 +682,10 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
         in text
     )
     assert "PPO on Hopper (500k steps, seeds 0-3 finished (grid: 0-3)): agree: neither reaches the threshold." in text
-    assert "- Hopper (seeds 4 vs 4): holds: median 250k vs PPO not reached" in text
+    assert (
+        "- Hopper (seeds 4 vs 4): holds: median 250k vs PPO not reached; "
+        "seeds reaching it 4/4 vs 0/4; best 3 of N 200k vs not reached." in text
+    )
     # Final return IQM over the 4 finished seeds: all end at 3500 (offppo) and 2999 (ppo).
     assert "3500 [3500, 3500] n=4" in text and "2999 [2999, 2999] n=4" in text
     # Mean evaluation return of offppo seed k: (3000 + 3500 (4 - k)) / 6 = 2833, 2250, 1667, 1083;
