@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import itertools
 import json
 import os
@@ -17,8 +18,10 @@ import pandas as pd
 import pytest
 import torch as th
 import yaml
+from stable_baselines3 import PPO
 
 from benchmarks import report, runner
+from sb3_offppo import OffPolicyPPO
 
 REPO = Path(__file__).resolve().parent.parent
 TINY_PPO = {"n_steps": 256, "batch_size": 64, "n_epochs": 2, "policy_kwargs": "dict(net_arch=[32, 32], activation_fn=nn.Tanh)"}
@@ -91,6 +94,16 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
     assert len({s.run_dir for s in specs}) == len(specs)
     for spec in specs:
         runner.preprocess_hyperparams(spec)  # every string (schedules, policy_kwargs) evaluates
+    # OffPolicyPPO's open choices (its constructor arguments beyond PPO's, less the paper's rho_bar = c_bar = 1)
+    # are pinned in every grid, so a later change of a class default cannot change what a rerun trains.
+    # Exempt: smoke.yml's "offppo", a pipeline check that runs the class defaults on purpose.
+    extra = set(inspect.signature(OffPolicyPPO.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
+    open_choices = extra - {"rho_bar", "c_bar", "buffer_size"}
+    for spec in specs:
+        if spec.algo != "offppo" or (data["name"], spec.variant) == ("smoke", "offppo"):
+            continue
+        assert open_choices <= set(spec.hyperparams), (spec.variant, sorted(open_choices - set(spec.hyperparams)))
+        assert {"replay_rollouts", "buffer_size"} & set(spec.hyperparams), spec.variant
     if data["name"] == "main":
         assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}
         assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5

@@ -15,5 +15,6 @@ checkpoint_freq: 200000
 variants:
   offppo:
     algo: offppo
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted}
   ppo:
     algo: ppo

@@ -33,7 +33,7 @@ variants:
   offppo:
     algo: offppo
     # Pinned as in main.yml, so a later change of a default cannot mix into these runs.
-    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null}
+    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted}
   offppo_no_adv_norm:
     algo: offppo
     overrides: {<<: *default, normalize_advantage: false}
