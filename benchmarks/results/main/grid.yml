@@ -22,7 +22,9 @@ variants:
     algo: offppo
     # Pinned, not left to the class defaults, so a later change of a default cannot mix into
     # runs already made; these are the defaults chosen by ablations_short.yml.
-    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null}
+    # advantage_normalization was added to the pins on 2026-12-16: the spec.json of runs before lacks
+    # the key, and they ran with the same 'unweighted' (the class default since the parameter exists).
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted}
   ppo:
     algo: ppo
   sac:
