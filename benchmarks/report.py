@@ -281,6 +281,39 @@ def mean_eval_return(run: Run) -> float | None:
     return float(run.evals["mean_return"].mean())
 
 
+CPU_NOT_RECORDED = "not recorded (attempts from before the runner recorded the CPU)"
+
+
+def run_cpus(run: Run) -> list[str]:
+    """The CPU of each attempt that the run's steps come from (``meta.json``): the model name with torch's
+    SIMD level, or ``CPU_NOT_RECORDED`` for attempts from before the runner recorded it. An attempt that
+    started from step 0 (its checkpoint was lost) discards the attempts before it, so they are left out."""
+    path = run.path / "meta.json"
+    attempts = list(read_json(path).get("attempts", [])) if path.exists() else []
+    restarts = [i for i, a in enumerate(attempts) if a.get("from_timesteps") == 0]
+    labels = []
+    for attempt in attempts[restarts[-1] if restarts else 0 :] or [{}]:
+        versions = attempt.get("versions", {})
+        cpu, simd = versions.get("cpu"), versions.get("torch_cpu_capability")
+        labels.append(CPU_NOT_RECORDED if not cpu else f"{cpu} ({simd})" if simd else str(cpu))
+    return labels
+
+
+def cpu_legend(labels: Sequence[str], letter: dict[str, str], per_run: Sequence[Sequence[str]]) -> str:
+    """The line under the wall-clock table that names the CPUs its cells refer to."""
+    if not labels:
+        return "No finished runs."
+    if labels == [CPU_NOT_RECORDED]:
+        return "The CPU of these runs is not recorded in `meta.json` (they ran before the runner recorded it)."
+    if len(labels) == 1:
+        return f"All runs on one CPU: {labels[0]} (`meta.json`)."
+    runs = {c: sum(c in cs for cs in per_run) for c in labels}
+    counted = "; ".join(f"{letter[c]} = {c} ({runs[c]} run{'' if runs[c] == 1 else 's'})" for c in labels)
+    return (
+        f"CPUs of the runs' attempts (`meta.json`): {counted}. Steps/s and minutes compare only between cells on the same CPU."
+    )
+
+
 # Fractions of the budget that bound the "early" and "late" phases of the per-update diagnostics.
 EARLY_PHASE, LATE_PHASE = 0.2, 0.8
 
@@ -717,6 +750,11 @@ class ReportBuilder:
     def _threshold_and_wallclock(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
         envs = [e for e in finished if task_of(e) in THRESHOLDS]
         rows, wall_rows = [], []
+        # Steps/s depend on the CPU, and a grid grows across machines: with more than one CPU, each cell
+        # says which CPUs its runs used, so that no one compares speeds across machines unawares.
+        cpus = {id(r): run_cpus(r) for by_variant in finished.values() for rs in by_variant.values() for r in rs}
+        labels = sorted({c for cs in cpus.values() for c in cs}, key=lambda c: (c == CPU_NOT_RECORDED, c))
+        letter = {c: "?" if c == CPU_NOT_RECORDED else chr(ord("A") + i) for i, c in enumerate(labels)}
         for variant in variants:
             row, wall_row = [variant], [variant]
             for env_id in finished:
@@ -731,12 +769,16 @@ class ReportBuilder:
                 minutes = float(np.median([r.done["train_wall_s"] for r in runs if r.done])) / 60
                 reached = [w for t, w in hits if t is not None and w is not None]
                 to_thr = f"{np.median(reached) / 60:.1f} ({len(reached)}/{len(runs)})" if reached else "/"
+                on = ""
+                if len(labels) > 1:
+                    used = sorted({letter[c] for r in runs for c in cpus[id(r)]}, key=lambda x: (x == "?", x))
+                    on = f", CPU {'+'.join(used)}"
                 if env_id in envs:
                     s = summarize_times([t for t, _ in hits])
                     row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
-                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min, to threshold {to_thr}")
+                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min, to threshold {to_thr}{on}")
                 else:
-                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min")
+                    wall_row.append(f"{sps:.0f} steps/s, {minutes:.0f} min{on}")
             rows.append(row)
             wall_rows.append(wall_row)
         lines = []
@@ -752,6 +794,8 @@ class ReportBuilder:
             "median minutes to threshold (reached/seeds); evaluation and checkpoint time excluded",
             "",
             md_table(["variant", *finished], wall_rows),
+            "",
+            cpu_legend(labels, letter, list(cpus.values())),
             "",
         ]
         return lines

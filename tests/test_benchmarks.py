@@ -10,6 +10,7 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -211,6 +212,7 @@ def test_two_writers_of_one_file_do_not_break_each_other(tmp_path: Path, monkeyp
 
     # a writer that fails midway leaves the old file and no temporary file
     monkeypatch.setattr(runner.os, "fsync", real_fsync)
+
     class Unwritable:
         def __str__(self) -> str:
             raise RuntimeError("cannot format this value")
@@ -620,7 +622,18 @@ def test_a_variant_keeps_its_colour_in_every_panel(tmp_path: Path, monkeypatch: 
     assert len(drawn) == 3 and colours["a"] != colours["b"]
 
 
-def fake_run(root: Path, grid: str, env_id: str, variant: str, seed: int, curve: list[float], step: int, done: bool) -> None:
+def fake_run(
+    root: Path,
+    grid: str,
+    env_id: str,
+    variant: str,
+    seed: int,
+    curve: list[float],
+    step: int,
+    done: bool,
+    attempts: Sequence[tuple[int, str | None]] = (),
+) -> None:
+    """A run folder as the runner leaves it; ``attempts``: (from_timesteps, CPU or None) for ``meta.json``."""
     spec = {
         "grid": grid,
         "variant": variant,
@@ -649,6 +662,10 @@ def fake_run(root: Path, grid: str, env_id: str, variant: str, seed: int, curve:
     runner.write_csv_atomic(
         run_dir / "episodes.csv", [{"timesteps": i * step, "return": r, "length": 1} for i, r in enumerate(curve)]
     )
+    if attempts:
+        versions = lambda cpu: {} if cpu is None else {"cpu": cpu, "torch_cpu_capability": "AVX2"}  # noqa: E731
+        meta = {"attempts": [{"from_timesteps": start, "versions": versions(cpu)} for start, cpu in attempts]}
+        runner.atomic_write_json(run_dir / "meta.json", meta)
     if done:
         n = spec["n_timesteps"]
         runner.atomic_write_json(run_dir / "done.json", {"num_timesteps": n, "steps_per_s": 500.0, "train_wall_s": n / 500.0})
@@ -715,6 +732,42 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     # fake_run's KL is 0.01 / (i + 1) at update i = 1..5 of a 500k budget: first 20% (< 100k) has none,
     # last 20% (>= 400k) is i = 4, 5 -> median 0.00183; no ESS, weight or std columns.
     assert "| Hopper-v4 | offppo | 0 | 500000 | 3500.0 | 100 |  | 0.002 |  |  |  |" in text
+
+
+def test_wall_clock_cells_name_the_cpus_their_runs_used(tmp_path: Path) -> None:
+    # Steps/s of runs on different CPUs must not be compared unawares: each cell names its runs' CPUs.
+    root = tmp_path / "results"
+    grid = {"name": "g", "envs": ["Pendulum-v1"], "seeds": [0, 1], "variants": {v: {"algo": "ppo"} for v in "abc"}}
+    (root / "g").mkdir(parents=True)
+    (root / "g" / "grid.yml").write_text(yaml.safe_dump(grid))
+    runs = {
+        ("a", 0): [(0, "CPU X")],
+        ("a", 1): [(0, "CPU X")],
+        ("b", 0): [(0, "CPU Z"), (0, "CPU Y")],  # the first attempt's checkpoint was lost: its steps do not count
+        ("b", 1): [(0, "CPU X"), (100_000, "CPU Y")],  # resumed on another machine
+        ("c", 0): [(0, None)],  # an attempt from before the runner recorded the CPU
+        ("c", 1): [],  # no meta.json at all
+    }
+    for (variant, seed), attempts in runs.items():
+        fake_run(root, "g", "Pendulum-v1", variant, seed, [0.0, 1.0, 2.0], 100_000, done=True, attempts=attempts)
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "20"]) == 0
+    text = out.read_text()
+    # fake_run's done.json: 500 steps/s, 200k steps in 400 s -> 7 min.
+    assert "| a | 500 steps/s, 7 min, CPU A |" in text
+    assert "| b | 500 steps/s, 7 min, CPU A+B |" in text
+    assert "| c | 500 steps/s, 7 min, CPU ? |" in text
+    assert (
+        "CPUs of the runs' attempts (`meta.json`): A = CPU X (AVX2) (3 runs); B = CPU Y (AVX2) (2 runs); "
+        f"? = {report.CPU_NOT_RECORDED} (2 runs). Steps/s and minutes compare only between cells on the same CPU."
+    ) in text
+    assert "CPU Z" not in text
+    # One CPU: no letters in the cells, one line that names it.
+    shutil.rmtree(root / "g" / "Pendulum-v1" / "b")
+    shutil.rmtree(root / "g" / "Pendulum-v1" / "c")
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "20"]) == 0
+    text = out.read_text()
+    assert "| a | 500 steps/s, 7 min |" in text and "All runs on one CPU: CPU X (AVX2) (`meta.json`)." in text
 
 
 def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None:
