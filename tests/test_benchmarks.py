@@ -748,8 +748,8 @@ def test_wall_clock_cells_name_the_cpus_their_runs_used(tmp_path: Path) -> None:
         ("c", 0): [(0, None)],  # an attempt from before the runner recorded the CPU
         ("c", 1): [],  # no meta.json at all
     }
-    for (variant, seed), attempts in runs.items():
-        fake_run(root, "g", "Pendulum-v1", variant, seed, [0.0, 1.0, 2.0], 100_000, done=True, attempts=attempts)
+    for (variant, seed), history in runs.items():
+        fake_run(root, "g", "Pendulum-v1", variant, seed, [0.0, 1.0, 2.0], 100_000, done=True, attempts=history)
     out = tmp_path / "REPORT.md"
     assert report.main(["--results", str(root), "--out", str(out), "--reps", "20"]) == 0
     text = out.read_text()
