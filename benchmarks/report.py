@@ -87,6 +87,7 @@ class Run:
     evals: pd.DataFrame
     episodes: pd.DataFrame
     updates: pd.DataFrame
+    meta: dict[str, Any] = dataclasses.field(default_factory=dict)  # meta.json: versions and CPU of each attempt
 
     @property
     def key(self) -> tuple[str, str, str]:
@@ -126,6 +127,7 @@ def load_runs(results_root: Path) -> list[Run]:
                 evals=_read_csv(run_dir / "evals.csv"),
                 episodes=_read_csv(run_dir / "episodes.csv"),
                 updates=_read_csv(run_dir / "updates.csv"),
+                meta=read_json(run_dir / "meta.json") if (run_dir / "meta.json").exists() else {},
             )
         )
     return runs
@@ -288,8 +290,7 @@ def run_cpus(run: Run) -> list[str]:
     """The CPU of each attempt that the run's steps come from (``meta.json``): the model name with torch's
     SIMD level, or ``CPU_NOT_RECORDED`` for attempts from before the runner recorded it. An attempt that
     started from step 0 (its checkpoint was lost) discards the attempts before it, so they are left out."""
-    path = run.path / "meta.json"
-    attempts = list(read_json(path).get("attempts", [])) if path.exists() else []
+    attempts = list(run.meta.get("attempts", []))
     restarts = [i for i, a in enumerate(attempts) if a.get("from_timesteps") == 0]
     labels = []
     for attempt in attempts[restarts[-1] if restarts else 0 :] or [{}]:
@@ -752,7 +753,7 @@ class ReportBuilder:
         rows, wall_rows = [], []
         # Steps/s depend on the CPU, and a grid grows across machines: with more than one CPU, each cell
         # says which CPUs its runs used, so that no one compares speeds across machines unawares.
-        cpus = {id(r): run_cpus(r) for by_variant in finished.values() for rs in by_variant.values() for r in rs}
+        cpus = {r.path: run_cpus(r) for by_variant in finished.values() for rs in by_variant.values() for r in rs}
         labels = sorted({c for cs in cpus.values() for c in cs}, key=lambda c: (c == CPU_NOT_RECORDED, c))
         letter = {c: "?" if c == CPU_NOT_RECORDED else chr(ord("A") + i) for i, c in enumerate(labels)}
         for variant in variants:
@@ -771,8 +772,8 @@ class ReportBuilder:
                 to_thr = f"{np.median(reached) / 60:.1f} ({len(reached)}/{len(runs)})" if reached else "/"
                 on = ""
                 if len(labels) > 1:
-                    used = sorted({letter[c] for r in runs for c in cpus[id(r)]}, key=lambda x: (x == "?", x))
-                    on = f", CPU {'+'.join(used)}"
+                    used = {c for r in runs for c in cpus[r.path]}
+                    on = f", CPU {'+'.join(letter[c] for c in labels if c in used)}"
                 if env_id in envs:
                     s = summarize_times([t for t, _ in hits])
                     row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
