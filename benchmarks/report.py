@@ -752,8 +752,9 @@ class ReportBuilder:
         envs = [e for e in finished if task_of(e) in THRESHOLDS]
         rows, wall_rows = [], []
         # Steps/s depend on the CPU, and a grid grows across machines: with more than one CPU, each cell
-        # says which CPUs its runs used, so that no one compares speeds across machines unawares.
-        cpus = {r.path: run_cpus(r) for by_variant in finished.values() for rs in by_variant.values() for r in rs}
+        # says which CPUs its runs used, so that no one compares speeds across machines unawares. Only the
+        # shown variants count: results left on disk by a variant since removed from the grid have no row.
+        cpus = {r.path: run_cpus(r) for by_variant in finished.values() for v in variants for r in by_variant.get(v, [])}
         labels = sorted({c for cs in cpus.values() for c in cs}, key=lambda c: (c == CPU_NOT_RECORDED, c))
         letter = {c: "?" if c == CPU_NOT_RECORDED else chr(ord("A") + i) for i, c in enumerate(labels)}
         for variant in variants:
