@@ -472,13 +472,16 @@ class ReportBuilder:
                 self.grids[grid] = {"name": grid, "envs": [], "seeds": [], "variants": {}}
 
     def finished(self, grid: str) -> dict[str, dict[str, list[Run]]]:
-        """env -> variant -> finished runs (sorted by seed), in the grid file's order."""
+        """env -> variant -> finished runs (sorted by seed), in the grid file's order. Where the grid file
+        names its variants, only those count: results a variant left on disk after it was removed from the
+        file enter no table, figure or CPU legend (a grid without a file keeps every variant on disk)."""
         out: dict[str, dict[str, list[Run]]] = {}
         g = self.grids[grid]
+        named = set(g["variants"])
         for env_id, variant, _ in expected_runs(g):
             out.setdefault(env_id, {}).setdefault(variant, [])
         for run in sorted(self.runs, key=lambda r: r.spec["seed"]):
-            if run.spec["grid"] == grid and run.status == "done":
+            if run.spec["grid"] == grid and run.status == "done" and (not named or run.spec["variant"] in named):
                 out.setdefault(run.spec["env_id"], {}).setdefault(run.spec["variant"], []).append(run)
         return out
 
@@ -752,9 +755,8 @@ class ReportBuilder:
         envs = [e for e in finished if task_of(e) in THRESHOLDS]
         rows, wall_rows = [], []
         # Steps/s depend on the CPU, and a grid grows across machines: with more than one CPU, each cell
-        # says which CPUs its runs used, so that no one compares speeds across machines unawares. Only the
-        # shown variants count: results left on disk by a variant since removed from the grid have no row.
-        cpus = {r.path: run_cpus(r) for by_variant in finished.values() for v in variants for r in by_variant.get(v, [])}
+        # says which CPUs its runs used, so that no one compares speeds across machines unawares.
+        cpus = {r.path: run_cpus(r) for by_variant in finished.values() for rs in by_variant.values() for r in rs}
         labels = sorted({c for cs in cpus.values() for c in cs}, key=lambda c: (c == CPU_NOT_RECORDED, c))
         letter = {c: "?" if c == CPU_NOT_RECORDED else chr(ord("A") + i) for i, c in enumerate(labels)}
         for variant in variants:

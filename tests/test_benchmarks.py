@@ -768,11 +768,12 @@ def test_wall_clock_cells_name_the_cpus_their_runs_used(tmp_path: Path) -> None:
     assert report.main(["--results", str(root), "--out", str(out), "--reps", "20"]) == 0
     text = out.read_text()
     assert "| a | 500 steps/s, 7 min |" in text and "All runs on one CPU: CPU X (AVX2) (`meta.json`)." in text
-    # A variant removed from the grid file has no row, so its results left on disk name no CPU either.
+    # A variant removed from the grid file has no row, so its results left on disk name no CPU either,
+    # and no statistic counts them.
     fake_run(root, "g", "Pendulum-v1", "removed", 0, [0.0, 1.0, 2.0], 100_000, done=True, attempts=[(0, "CPU W")])
     assert report.main(["--results", str(root), "--out", str(out), "--reps", "20"]) == 0
     text = out.read_text()
-    assert "| removed |" not in text and "CPU W" not in text
+    assert "| removed |" not in text and "CPU W" not in text and "removed on Pendulum-v1" not in text
     assert "All runs on one CPU: CPU X (AVX2) (`meta.json`)." in text
 
 
