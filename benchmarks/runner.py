@@ -1201,6 +1201,12 @@ def run_grid_ray(
     """The same ``run_one`` as Ray tasks of one CPU each. ``results_root`` must be on a filesystem all nodes share."""
     import ray
 
+    if address is None:
+        # A local instance that ray.init starts runs its workers at nice 15 (the raylet's `worker_niceness`;
+        # Ray's own job submission sets it to 0 the same way). Beside any other process on the machine the
+        # training tasks, here the only work, would then get almost no CPU: a tiny CartPole run took 20x its
+        # local time beside two trainings. A user's own setting, or a running cluster's, is left alone.
+        os.environ.setdefault("RAY_worker_niceness", "0")
     ray.init(
         address=address,
         ignore_reinit_error=True,

@@ -538,6 +538,10 @@ def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
 def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
     grid = write_grid(tmp_path, "ray", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0
+    import ray
+
+    # The local instance the runner started runs its tasks at normal priority, not Ray's default nice 15.
+    assert ray.get(ray.remote(num_cpus=1)(lambda: os.nice(0)).remote()) == 0
     assert runner.main([str(grid), "--results", str(tmp_path / "local")]) == 0
     run = Path("ray") / "CartPole-v1" / "ppo" / "seed_0"
     files = {name: sorted(p.name for p in (tmp_path / name / run).iterdir()) for name in ("r", "local")}
