@@ -70,6 +70,8 @@ DEFAULT_RESULTS = REPO_ROOT / RESULTS_IN_REPO
 ALGOS: dict[str, str] = {
     "offppo": "sb3_offppo:OffPolicyPPO",
     "ppo": "stable_baselines3:PPO",
+    # SB3's PPO with OffPolicyPPO's lr_adaptation, for the matched baselines of issue 27.
+    "ppo_adaptive": "benchmarks.adaptive_ppo:AdaptiveStepSizePPO",
     "a2c": "stable_baselines3:A2C",
     "sac": "stable_baselines3:SAC",
     "td3": "stable_baselines3:TD3",
@@ -78,7 +80,7 @@ ALGOS: dict[str, str] = {
 }
 
 #: algorithms that update once per rollout; the others update every step, so their diagnostics are thinned.
-ON_POLICY = ("offppo", "ppo", "a2c", "trpo")
+ON_POLICY = ("offppo", "ppo", "ppo_adaptive", "a2c", "trpo")
 
 #: test hook: after writing a checkpoint at >= this many steps, the process SIGKILLs itself (a real kill).
 KILL_ENV_VAR = "SB3_OFFPPO_BENCH_KILL_AT"

@@ -27,6 +27,7 @@ from sb3_offppo.objective import (
     normalize_advantages,
     weight_quantiles,
 )
+from sb3_offppo.step_size import AdaptiveStepSizeMixin
 from sb3_offppo.vtrace import successor_values, vtrace
 
 SelfOffPolicyPPO = TypeVar("SelfOffPolicyPPO", bound="OffPolicyPPO")
@@ -91,7 +92,7 @@ def _check_int(name: str, value: Any, low: int) -> None:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
 
 
-class OffPolicyPPO(OnPolicyAlgorithm):
+class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
     """
     Off-Policy Proximal Policy Optimization (Off-Policy PPO).
 
@@ -131,6 +132,15 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         (-1: only at the beginning of the rollout)
     :param target_kl: Stop the update's epochs early once the approximate KL between
         ``pi_old`` and ``pi`` exceeds ``1.5 * target_kl``, as PPO does (``None``: no limit)
+    :param lr_adaptation: Step-size control from each update's measured policy change
+        (:mod:`sb3_offppo.step_size`): ``"kl"`` (rl_games/rsl_rl's rule on the exact ``KL(pi_old || pi_new)``:
+        the rate is divided by ``lr_adaptation_factor`` above ``2 * lr_target`` and multiplied below
+        ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``: divided above
+        ``lr_target``, multiplied below ``lr_target / 2``), or ``None`` (the schedule as given). Unlike
+        ``target_kl`` it keeps every epoch. The current multiplier is logged as ``train/lr_scale`` and saved.
+    :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
+    :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
+    :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2)
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
         ``None``: 2 rollouts.
@@ -188,6 +198,10 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         target_kl: float | None = None,
+        lr_adaptation: str | None = None,
+        lr_target: float | None = None,
+        lr_adaptation_factor: float | None = None,
+        lr_bounds: tuple[float, float] = (1e-6, 1e-2),
         buffer_size: int | None = None,
         sampling: str = "uniform",
         segment_length: int | None = None,
@@ -232,6 +246,7 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         self.normalize_advantage = normalize_advantage
         self.advantage_normalization = advantage_normalization
         self.target_kl = target_kl
+        self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
         self.buffer_size = buffer_size
         self.sampling = sampling
         self.segment_length = segment_length
@@ -614,6 +629,8 @@ class OffPolicyPPO(OnPolicyAlgorithm):
         if not self._parameters_finite():
             raise self._diverged_error()
         self._log_update(batch, losses, loss, clip_range, clip_range_vf)
+        stats = self.last_update_stats
+        self._adapt_step_size(stats["kl_pi_old_pi_new"], stats["tv"], clip_range)
 
     def _parameters_finite(self) -> bool:
         return bool(th.stack([th.isfinite(param).all() for param in self.policy.parameters()]).all())
@@ -773,11 +790,15 @@ class OffPolicyPPO(OnPolicyAlgorithm):
             new_distribution = self.policy.get_distribution(batch.observations)
             kl_old_new = distribution_kl(batch.old_distribution, new_distribution.distribution).mean()
             weights = batch.weights
+            # GePPO's total-variation estimate 0.5 * mean(|pi/mu - pi_old/mu|) = 0.5 * mean(w |pi/pi_old - 1|).
+            new_ratio = th.exp(new_distribution.log_prob(batch.actions) - batch.old_log_prob)
+            total_variation = 0.5 * (weights * (new_ratio - 1).abs()).mean()
             quantiles = weight_quantiles(weights)
             stats_tensors = {
                 # Means over the update's minibatches (approx_kl: over the last epoch's, as PPO).
                 **{key: th.stack(values).mean() for key, values in losses.items() if values},
                 "kl_pi_old_pi_new": kl_old_new,
+                "tv": total_variation,
                 "ess": effective_sample_size(weights),
                 "weight_q05": quantiles[0],
                 "weight_q50": quantiles[1],

@@ -1,0 +1,161 @@
+"""Step-size control from the measured policy change of each update (issue 27, item 1).
+
+Pure rule, no torch: after an update the algorithm measures how far the policy moved and the rule
+rescales the learning rate for the next update. Unlike PPO's ``target_kl`` early stop it keeps every
+epoch and only shrinks (or grows) the step. Two published rules:
+
+- ``"kl"``: the rule of rl_games' ``AdaptiveScheduler``, rsl_rl's PPO and skrl's ``KLAdaptiveLR`` (after
+  Heess et al. 2017, Schulman et al. 2017): with the measured ``KL(pi_old || pi_new)`` of the update,
+  divide the rate by ``factor`` (1.5) when ``KL > 2 * target`` and multiply it by ``factor`` when
+  ``KL < target / 2``. Those libraries apply it after every minibatch; here it runs once per update, on
+  the exact KL that :class:`~sb3_offppo.OffPolicyPPO` already computes over the update's states.
+- ``"tv"``: GePPO's rule (Queeney et al., NeurIPS 2021; jqueeney/geppo ``GePPO._update``): with the
+  total-variation estimate ``TV = 0.5 * mean(w * |pi/pi_old - 1|)`` (``w = pi_old/mu``), divide the rate by
+  ``factor`` (1.03) when ``TV > target`` and multiply it when ``TV < target / 2``. GePPO's target is half
+  its clip range, ``eps / 2``.
+
+The algorithm holds a multiplier of the user's learning-rate schedule, ``lr = schedule(progress) * scale``,
+so schedules keep working; the effective rate is kept in ``[min_lr, max_lr]`` (rl_games' bounds 1e-6 and
+1e-2 by default). The multiplier is training state: it is saved with the model and survives ``load``.
+"""
+
+import dataclasses
+import math
+from typing import Any
+
+from stable_baselines3.common.utils import update_learning_rate
+
+STEP_SIZE_MEASURES = ("kl", "tv")
+DEFAULT_FACTORS = {"kl": 1.5, "tv": 1.03}
+DEFAULT_KL_TARGET = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptiveStepSize:
+    """The rule that moves the learning-rate multiplier (the multiplier itself is the algorithm's state).
+
+    :param measure: ``"kl"`` or ``"tv"`` (see the module docstring).
+    :param factor: the multiplicative step of the rule (> 1); ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``.
+    :param min_lr: lower bound of the effective learning rate.
+    :param max_lr: upper bound of the effective learning rate.
+    """
+
+    measure: str
+    factor: float | None = None
+    min_lr: float = 1e-6
+    max_lr: float = 1e-2
+
+    def __post_init__(self) -> None:
+        if self.measure not in STEP_SIZE_MEASURES:
+            raise ValueError(f"lr_adaptation must be one of {STEP_SIZE_MEASURES} or None, got {self.measure!r}")
+        if self.factor is None:
+            object.__setattr__(self, "factor", DEFAULT_FACTORS[self.measure])
+        if not _is_number(self.factor) or not self.factor > 1:  # type: ignore[operator]
+            raise ValueError(f"lr_adaptation_factor must be a finite number > 1, got {self.factor!r}")
+        for name, value in (("lr_bounds[0]", self.min_lr), ("lr_bounds[1]", self.max_lr)):
+            if not _is_number(value) or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if self.min_lr > self.max_lr:
+            raise ValueError(f"lr_bounds must be (low, high) with low <= high, got ({self.min_lr}, {self.max_lr})")
+
+    def band(self, target: float) -> tuple[float, float]:
+        """``(lower, upper)`` for ``target``: below ``lower`` the step grows, above ``upper`` it shrinks."""
+        if self.measure == "kl":
+            return target / 2, 2 * target
+        return target / 2, target
+
+    def learning_rate(self, scheduled_lr: float, scale: float) -> float:
+        """The rate an update uses: the schedule's value times the multiplier, within the bounds."""
+        return min(max(scheduled_lr * scale, self.min_lr), self.max_lr)
+
+    def next_scale(self, scale: float, change: float, target: float, scheduled_lr: float) -> float:
+        """The multiplier after an update whose measured policy change was ``change``.
+
+        A non-finite ``change`` keeps the multiplier (the algorithm reports the divergence). The multiplier stops
+        where the effective rate meets a bound, so it cannot wind up beyond what the bounds let it use.
+        """
+        if not math.isfinite(change):
+            return scale
+        lower, upper = self.band(target)
+        assert self.factor is not None
+        if change > upper:
+            scale /= self.factor
+        elif change < lower:
+            scale *= self.factor
+        if scheduled_lr > 0:
+            scale = min(max(scale, self.min_lr / scheduled_lr), self.max_lr / scheduled_lr)
+        return scale
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+class AdaptiveStepSizeMixin:
+    """Adds ``lr_adaptation`` to an SB3 on-policy algorithm: the one piece OffPolicyPPO and the benchmarks'
+    matched PPO share, so both follow the same rule.
+
+    The host class calls :meth:`_init_step_size` in its ``__init__`` and :meth:`_adapt_step_size` at the end of
+    ``train()`` with the update's measured KL and TV. It overrides SB3's ``_update_learning_rate`` (SB3 2.9.2
+    ``BaseAlgorithm._update_learning_rate``; what differs: the schedule's value is multiplied by ``lr_scale``).
+    ``lr_scale`` is a plain attribute, so SB3's ``save`` stores it and ``load`` restores it.
+    """
+
+    lr_schedule: Any
+    logger: Any
+    _current_progress_remaining: float
+
+    def _init_step_size(
+        self,
+        lr_adaptation: str | None,
+        lr_target: float | None,
+        lr_adaptation_factor: float | None,
+        lr_bounds: tuple[float, float],
+    ) -> None:
+        if lr_adaptation is not None:
+            if lr_target is not None and (not _is_number(lr_target) or lr_target <= 0):
+                raise ValueError(f"lr_target must be a finite number > 0 or None, got {lr_target!r}")
+            if not isinstance(lr_bounds, (tuple, list)) or len(lr_bounds) != 2:
+                raise ValueError(f"lr_bounds must be a pair (low, high), got {lr_bounds!r}")
+            # Built here only to validate; _step_size_rule rebuilds it (a frozen dataclass is cheap).
+            AdaptiveStepSize(lr_adaptation, lr_adaptation_factor, float(lr_bounds[0]), float(lr_bounds[1]))
+        elif lr_target is not None or lr_adaptation_factor is not None:
+            raise ValueError("lr_target and lr_adaptation_factor need lr_adaptation ('kl' or 'tv')")
+        self.lr_adaptation = lr_adaptation
+        self.lr_target = lr_target
+        self.lr_adaptation_factor = lr_adaptation_factor
+        self.lr_bounds = tuple(lr_bounds)
+        # Training state, not a hyperparameter: saved with the model and restored by load.
+        self.lr_scale = 1.0
+
+    def _step_size_rule(self) -> AdaptiveStepSize | None:
+        if self.lr_adaptation is None:
+            return None
+        low, high = self.lr_bounds
+        return AdaptiveStepSize(self.lr_adaptation, self.lr_adaptation_factor, float(low), float(high))
+
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        scheduled = self.lr_schedule(self._current_progress_remaining)
+        rule = self._step_size_rule()
+        learning_rate = scheduled if rule is None else rule.learning_rate(scheduled, self.lr_scale)
+        self.logger.record("train/learning_rate", learning_rate)
+        if rule is not None:
+            self.logger.record("train/lr_scale", self.lr_scale)
+        for optimizer in optimizers if isinstance(optimizers, list) else [optimizers]:
+            update_learning_rate(optimizer, learning_rate)
+
+    def _adapt_step_size(self, kl: float, tv: float, clip_range: float) -> None:
+        """After an update: move ``lr_scale`` by the rule (``"kl"`` reads ``kl``, ``"tv"`` reads ``tv``).
+
+        ``lr_target=None`` means 0.01 for ``"kl"`` (rsl_rl's desired KL) and ``clip_range / 2`` for ``"tv"``
+        (GePPO's ``eps / 2``)."""
+        rule = self._step_size_rule()
+        if rule is None:
+            return
+        if self.lr_target is not None:
+            target = self.lr_target
+        else:
+            target = DEFAULT_KL_TARGET if rule.measure == "kl" else clip_range / 2
+        change = kl if rule.measure == "kl" else tv
+        scheduled = self.lr_schedule(self._current_progress_remaining)
+        self.lr_scale = rule.next_scale(self.lr_scale, change, target, scheduled)
