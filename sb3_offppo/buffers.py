@@ -104,6 +104,8 @@ class BehaviourReplayBuffer:
         self.terminal_observations: dict[tuple[int, int], Observation] = {}
         # Successor of the newest row of each column (the env's observation after the last step).
         self.next_observations: Observation | None = None
+        # segment_starts_stratified: per rollout id, each env's order of that rollout's blocks (drawn once).
+        self.block_orders: dict[int, np.ndarray] = {}
         self.pos = 0
         self.full = False
 
@@ -257,6 +259,57 @@ class BehaviourReplayBuffer:
             starts = np.random.randint(0, size - length + 1, size=(self.n_envs, n_per_env))
         env_indices = np.repeat(np.arange(self.n_envs), n_per_env).reshape(self.n_envs, n_per_env)
         return starts.reshape(-1), env_indices.reshape(-1)
+
+    def segment_starts_stratified(self, length: int, rollout_steps: int, n_ages: int) -> tuple[np.ndarray, np.ndarray]:
+        """Starts of the segments that use every stored transition in exactly one update.
+
+        Each rollout (the ``rollout_steps`` rows of a column collected together; the newest rollout is the
+        newest ``rollout_steps`` rows) is cut into blocks of ``length``. When a rollout is first sampled, a
+        permutation of its blocks is drawn for each env and kept in :attr:`block_orders` (saved with the
+        replay); it splits the blocks into ``n_ages`` groups (``np.array_split``: sizes differ by at most one,
+        the larger first). Group ``j`` is used in the update at which the rollout is ``j`` rollouts old. Over
+        its stay in an ``n_ages``-rollout replay every block is used in exactly one update, and every update
+        uses one group of each age: ``rollout_steps`` rows per env (fewer while the replay fills), about
+        ``rollout_steps / n_ages`` of each age, as uniform sampling does in expectation.
+
+        :param length: block (segment) length; must divide ``rollout_steps``.
+        :param rollout_steps: rows per rollout (``n_steps``).
+        :param n_ages: rollouts the replay holds (``capacity // rollout_steps``).
+        :return: ``(starts, env_indices)`` in logical time (0 = oldest stored step).
+        """
+        if length < 1 or rollout_steps % length != 0:
+            raise ValueError(f"segment length must divide the rollout's {rollout_steps} steps, got {length}")
+        if n_ages < 1:
+            raise ValueError(f"n_ages must be >= 1, got {n_ages}")
+        n_blocks = rollout_steps // length
+        bounds = np.cumsum([0, *(len(group) for group in np.array_split(np.arange(n_blocks), n_ages))])
+        size = self.size()
+        orders = getattr(self, "block_orders", None)  # a replay pickled before this attribute existed
+        if orders is None:
+            orders = self.block_orders = {}
+        starts: list[np.ndarray] = []
+        env_indices: list[np.ndarray] = []
+        live_ids = set()
+        for age in range(n_ages):
+            first = size - (age + 1) * rollout_steps  # logical start of the rollout that is `age` old
+            if first < 0:
+                break
+            rollout_id = int(self.rollout_ids[(self._oldest_row() + first) % self.capacity])
+            live_ids.add(rollout_id)
+            if rollout_id not in orders:
+                # No draw where there is nothing to order, so a one-rollout replay keeps PPO's random stream.
+                if n_ages == 1 or n_blocks == 1:
+                    orders[rollout_id] = np.tile(np.arange(n_blocks), (self.n_envs, 1))
+                else:
+                    orders[rollout_id] = np.stack([np.random.permutation(n_blocks) for _ in range(self.n_envs)])
+            blocks = orders[rollout_id][:, bounds[age] : bounds[age + 1]]  # [n_envs, this age's group]
+            starts.append((first + blocks * length).reshape(-1))
+            env_indices.append(np.repeat(np.arange(self.n_envs), blocks.shape[1]))
+        for stale in set(orders) - live_ids:
+            del orders[stale]
+        if not starts:
+            raise ValueError(f"the replay holds {size} steps per env, fewer than one rollout of {rollout_steps}")
+        return np.concatenate(starts).astype(np.int64), np.concatenate(env_indices)
 
     def segment_starts_newest(self, length: int, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
         """Starts of the ``n_steps // length`` segments that tile the newest ``n_steps`` steps of each column."""

@@ -57,6 +57,24 @@ def clipped_surrogate(
     return weights * th.min(surrogate_1, surrogate_2)
 
 
+def approximate_kl(log_prob: th.Tensor, old_log_prob: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
+    """Estimate of ``KL(pi_old || pi)`` from actions drawn from ``mu``: ``mean(w * ((ratio - 1) - log ratio))``.
+
+    ``(ratio - 1) - log ratio`` with ``ratio = pi/pi_old`` is PPO's estimator (SB3 issue #417, Schulman's "k3"):
+    unbiased, and never negative, for actions drawn from ``pi_old``. Replayed actions come from ``mu``;
+    weighting each term by ``w = pi_old/mu`` makes the mean unbiased again (importance sampling).
+    ``weights=None`` (or ``w == 1``, on-policy) is PPO's estimator exactly.
+
+    :param log_prob: ``log pi(a|s)``.
+    :param old_log_prob: ``log pi_old(a|s)``.
+    :param weights: ``w = pi_old(a|s) / mu(a|s)``, untruncated, or ``None``.
+    :return: scalar.
+    """
+    log_ratio = log_prob - old_log_prob
+    terms = (th.exp(log_ratio) - 1) - log_ratio
+    return terms.mean() if weights is None else (weights * terms).mean()
+
+
 def normalize_advantages(advantages: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
     """Per-minibatch advantage normalisation: ``(A - m) / (std(A) + 1e-8)``.
 

@@ -20,6 +20,7 @@ from torch.nn import functional as F
 from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
 from sb3_offppo.objective import (
     TorchDistribution,
+    approximate_kl,
     clipped_surrogate,
     distribution_kl,
     effective_sample_size,
@@ -68,12 +69,19 @@ class TrainingDivergedError(FloatingPointError):
     distribution from NaN parameters."""
 
 
-SAMPLING_MODES = ("uniform", "newest_plus_uniform", "all")
+SAMPLING_MODES = ("stratified", "uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
 ADVANTAGE_NORMALIZATIONS = ("unweighted", "weighted")
 # Parameters added after the first release, with the value that models saved before them were trained
 # with: ``load`` gives a file without the key this value, whatever the parameter's default is now.
 LEGACY_VALUES: dict[str, Any] = {"advantage_normalization": "unweighted"}
+
+
+def stratified_segment_length(n_steps: int, n_rollouts: int) -> int:
+    """Default segment length of ``sampling="stratified"``: the largest divisor of ``n_steps`` that cuts a rollout
+    into at least one block per rollout the replay holds (``n_steps / n_rollouts`` when it divides)."""
+    limit = max(n_steps // n_rollouts, 1)
+    return max(d for d in range(1, limit + 1) if n_steps % d == 0)
 
 
 def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
@@ -144,15 +152,21 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
         ``None``: 2 rollouts.
-    :param sampling: Which data ``T_{0:K}`` an update uses: ``"uniform"`` (``n_steps / segment_length``
-        segments per env drawn uniformly from the replay: ``K = n_steps * n_envs`` samples, as
-        Algorithm 1 has it), ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly
+    :param sampling: Which data ``T_{0:K}`` an update uses: ``"stratified"`` (``K = n_steps * n_envs``
+        samples, as Algorithm 1 has it, drawn so that every stored transition is used in exactly one update:
+        each rollout is cut into blocks of ``segment_length``, and a random order drawn once per rollout
+        assigns each block the age at which it is used; every update takes about ``K / R`` samples of each of
+        the ``R`` stored rollouts), ``"uniform"`` (``n_steps / segment_length`` segments per env at uniform
+        positions in the replay, ``K`` samples: each transition is used once in expectation, but about 17%
+        of them never, in a 2-rollout replay; the default of 0.1 and main.yml's pin),
+        ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly
         drawn steps: ``2K``), or ``"all"`` (everything stored, as GePPO does: up to
         ``buffer_size / (n_steps * n_envs)`` times PPO's gradient steps per update). ``"all"`` learned
         fastest over 100k steps of Hopper-v4 but diverged (KL per update growing to NaN) at 320k in a
         1M-step run, so the default keeps the paper's K samples per update (README, "Defaults").
-    :param segment_length: Length of the V-trace segments for ``"uniform"`` and ``"newest_plus_uniform"``
-        (``None``: ``n_steps``); must divide ``n_steps``. ``"all"`` traces each env's whole column.
+    :param segment_length: Length of the V-trace segments for ``"stratified"``, ``"uniform"`` and
+        ``"newest_plus_uniform"`` (``None``: ``n_steps / R`` for ``"stratified"``, or the largest divisor of ``n_steps``
+        below it, and ``n_steps`` otherwise); must divide ``n_steps``. ``"all"`` traces each env's whole column.
     :param rho_bar: ``rho_bar``, truncation of ``rho_t = min(rho_bar, pi_old/mu)`` (paper: 1)
     :param c_bar: ``c_bar``, truncation of ``c_t = lambda * min(c_bar, pi_old/mu)`` (paper: 1)
     :param weight_cap: Optional ``w_bar``: the surrogate uses ``min(w, w_bar)`` (``None``: the
@@ -203,7 +217,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
         buffer_size: int | None = None,
-        sampling: str = "uniform",
+        sampling: str = "stratified",
         segment_length: int | None = None,
         rho_bar: float = 1.0,
         c_bar: float = 1.0,
@@ -357,9 +371,19 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             capacity, self.observation_space, self.action_space, device=self.device, n_envs=self.n_envs
         )
 
+    def _replay_rollouts(self) -> int:
+        """Whole rollouts the replay holds (a loaded replay may differ from the configured ``buffer_size``)."""
+        return max(self.replay_buffer.capacity // self.n_steps, 1)
+
     @property
     def replay_segment_length(self) -> int:
-        return self.segment_length if self.segment_length is not None else self.n_steps
+        """The V-trace segment length: ``segment_length``, else ``n_steps / replay rollouts`` for ``"stratified"``
+        (one block of each rollout per update) and ``n_steps`` for the other modes."""
+        if self.segment_length is not None:
+            return self.segment_length
+        if self.sampling == "stratified":
+            return stratified_segment_length(self.n_steps, self._replay_rollouts())
+        return self.n_steps
 
     # ------------------------------------------------------------------ replay persistence
     def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
@@ -463,7 +487,6 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         # The env may have been reset or replaced since the replay's newest step: cut the stream there.
         rollout_buffer.mark_stream_break(last_original_obs)  # type: ignore[arg-type]
         rollout_id = self._n_rollouts
-        self._n_rollouts += 1
 
         n_steps = 0
         # Sample new weights for the state dependent exploration
@@ -471,6 +494,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             self.policy.reset_noise(env.num_envs)
 
         callback.on_rollout_start()
+        # Counted only after on_rollout_start, where a callback may save the model (the benchmark runner
+        # checkpoints there): a model saved then resumes with this rollout's id, not the next one.
+        self._n_rollouts += 1
 
         while n_steps < n_rollout_steps:
             if self.use_sde and self.sde_sample_freq > 0 and n_steps % self.sde_sample_freq == 0:
@@ -487,12 +513,15 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             # Rescale and perform action
             clipped_actions = actions
             if isinstance(self.action_space, spaces.Box):
+                # The env gets the action in its space's shape, as SB3's policy.forward gives it; the replay
+                # keeps the flat sample, the one log mu was taken of.
+                clipped_actions = actions.reshape(-1, *self.action_space.shape)
                 if self.policy.squash_output:
                     clipped_actions = self.policy.unscale_action(clipped_actions)
                 else:
                     # Clip to the bounds for the env only: the replay keeps the sampled action,
                     # whose log-probability log mu is the one stored.
-                    clipped_actions = np.clip(actions, self.action_space.low, self.action_space.high)
+                    clipped_actions = np.clip(clipped_actions, self.action_space.low, self.action_space.high)
 
             new_obs, rewards, dones, infos = env.step(clipped_actions)
             self.num_timesteps += env.num_envs
@@ -571,6 +600,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         if self.sampling == "all":
             length = replay.size()
             starts, env_indices = np.zeros(replay.n_envs, dtype=np.int64), np.arange(replay.n_envs)
+        elif self.sampling == "stratified":
+            length = self.replay_segment_length
+            starts, env_indices = replay.segment_starts_stratified(length, self.n_steps, self._replay_rollouts())
         else:
             length = self.replay_segment_length
             n_per_env = self.n_steps // length
@@ -604,8 +636,6 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
 
     def train(self) -> None:
         """Update policy and value networks on data drawn from the replay (Algorithm 1, "Update networks")."""
-        # Switch to train mode (this affects batch norm / dropout)
-        self.policy.set_training_mode(True)
         # Update optimizer learning rate
         self._update_learning_rate(self.policy.optimizer)
         clip_range: float = self.clip_range(self._current_progress_remaining)  # type: ignore[operator]
@@ -616,8 +646,13 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         try:
             # Sample T_{0:K} from the replay memory R as contiguous [L, B] segments.
             data = self._sample_update_data()
-            # No grad, current networks: log pi_old, values, V-trace targets, advantages, w.
+            # No grad, current networks: log pi_old, values, V-trace targets, advantages, w. In eval mode, the
+            # mode log mu was taken in (as SB3 PPO's old_log_prob): with dropout or BatchNorm, train mode would
+            # make w != 1 on the newest data and move BatchNorm's statistics over the whole replay.
+            self.policy.set_training_mode(False)
             batch = self._recompute_targets(data)
+            # Switch to train mode (this affects batch norm / dropout)
+            self.policy.set_training_mode(True)
             # N epochs of minibatches of M on Eq. (12) and the value regression.
             losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
         except ValueError as error:
@@ -712,6 +747,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         continue_training = True
         loss = th.zeros(())
         centre_on_weighted_mean = self.advantage_normalization == "weighted"
+        # Untruncated w = pi_old/mu for the KL estimate: weight_cap shapes the objective, not the measurement.
+        kl_weights = th.exp(batch.log_rhos.reshape(n_samples))
         for epoch in range(self.n_epochs):
             losses["approx_kl"] = []  # PPO reports the last epoch's approximate KL
             # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
@@ -750,10 +787,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
                 loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
 
                 with th.no_grad():
-                    log_ratio = log_prob - old_log_prob
-                    # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), for target_kl.
-                    ratio = th.exp(log_ratio)
-                    approx_kl = th.mean((ratio - 1) - log_ratio)
+                    ratio = th.exp(log_prob - old_log_prob)
+                    # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), weighted by w: the actions come
+                    # from mu, not pi_old. For target_kl and train/approx_kl.
+                    approx_kl = approximate_kl(log_prob, old_log_prob, kl_weights[index])
                     losses["policy_gradient_loss"].append(policy_loss.detach())
                     losses["value_loss"].append(value_loss.detach())
                     losses["entropy_loss"].append(entropy_loss.detach())
@@ -785,6 +822,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         clip_range_vf: float | None,
     ) -> None:
         """Log PPO's ``train/*`` keys with PPO's meaning, plus how off-policy the update was."""
+        # pi_new as it will act, in the mode pi_old was computed in.
+        self.policy.set_training_mode(False)
         with th.no_grad():
             # Exact KL(pi_old || pi_new) on the update's states, after the update (paper Figure 3).
             new_distribution = self.policy.get_distribution(batch.observations)

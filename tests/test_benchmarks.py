@@ -99,11 +99,14 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
     # are pinned in every grid, so a later change of a class default cannot change what a rerun trains.
     # Exempt: smoke.yml's "offppo", a pipeline check that runs the class defaults on purpose.
     extra = set(inspect.signature(OffPolicyPPO.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
+    # lr_adaptation's own arguments act only when it is on, so they need pinning only there.
+    step_size_arguments = {"lr_target", "lr_adaptation_factor", "lr_bounds"}
     open_choices = extra - {"rho_bar", "c_bar", "buffer_size"}
     for spec in specs:
         if spec.algo != "offppo" or (data["name"], spec.variant) == ("smoke", "offppo"):
             continue
-        assert open_choices <= set(spec.hyperparams), (spec.variant, sorted(open_choices - set(spec.hyperparams)))
+        needed = open_choices if spec.hyperparams.get("lr_adaptation") is not None else open_choices - step_size_arguments
+        assert needed <= set(spec.hyperparams), (spec.variant, sorted(needed - set(spec.hyperparams)))
         assert {"replay_rollouts", "buffer_size"} & set(spec.hyperparams), spec.variant
     if data["name"] == "main":
         assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}

@@ -182,3 +182,67 @@ def test_k_uniform_samples_per_update_use_each_transition_once_in_expectation(ro
     lived = uses[rollouts * n_steps : (n_updates - rollouts) * n_steps].reshape(-1, n_steps)
     np.testing.assert_allclose(lived.mean(axis=0), 1.0, atol=0.06)  # every position in the rollout
     assert lived.max() <= rollouts and lived.min() == 0  # used 0..rollouts times, 1 on average
+
+
+@pytest.mark.parametrize(("rollouts", "n_envs", "length"), [(2, 1, 4), (3, 2, 2), (4, 1, 2), (3, 1, 8)])
+def test_stratified_segments_use_every_transition_exactly_once(rollouts: int, n_envs: int, length: int) -> None:
+    """sampling='stratified' (issue 30, item 2): every transition that stays its whole time in the replay is
+    used in exactly one update, every full update takes one rollout's worth of steps per env, and the ages
+    are spread as the groups say (np.array_split: 8 steps in blocks of 8 over 3 ages is one block at age 0)."""
+    n_steps, n_updates = 8, 60
+    buffer = BehaviourReplayBuffer(rollouts * n_steps * n_envs, OBS, ACT, n_envs=n_envs)
+    np.random.seed(1)
+    uses = np.zeros((n_updates * n_steps, n_envs), dtype=int)
+    for update in range(n_updates):
+        fill(buffer, n_steps, start=update * n_steps)
+        starts, envs = buffer.segment_starts_stratified(length, n_steps, rollouts)
+        segment = buffer.sample_segments(starts, envs, length=length, current_rollout=update)
+        times = segment.observations[..., 0].numpy().astype(int)
+        columns = segment.observations[..., 1].numpy().astype(int)
+        np.add.at(uses, (times, columns), 1)
+        if update >= rollouts:
+            assert times.size == n_steps * n_envs  # K per update
+    lived = uses[rollouts * n_steps : (n_updates - rollouts) * n_steps]
+    np.testing.assert_array_equal(lived, 1)
+    assert len(buffer.block_orders) <= rollouts  # orders of rollouts that left the replay are dropped
+
+
+def test_stratified_segments_draw_nothing_for_a_one_rollout_replay() -> None:
+    """A one-rollout replay is PPO's data; drawing no random numbers keeps PPO's minibatch stream."""
+    buffer = BehaviourReplayBuffer(8, OBS, ACT, n_envs=1)
+    fill(buffer, 8)
+    np.random.seed(3)
+    state = np.random.get_state()[1].copy()
+    starts, _ = buffer.segment_starts_stratified(4, 8, 1)
+    np.testing.assert_array_equal(np.sort(starts), [0, 4])
+    np.testing.assert_array_equal(np.random.get_state()[1], state)
+
+
+def test_stratified_block_orders_survive_pickling_and_old_replays_still_sample() -> None:
+    import pickle
+
+    buffer = BehaviourReplayBuffer(16, OBS, ACT, n_envs=1)
+    fill(buffer, 8)
+    np.random.seed(0)
+    first, _ = buffer.segment_starts_stratified(2, 8, 2)
+    restored = pickle.loads(pickle.dumps(buffer))
+    fill(buffer, 8, start=8)
+    fill(restored, 8, start=8)
+    np.random.seed(5)
+    a, _ = buffer.segment_starts_stratified(2, 8, 2)
+    np.random.seed(5)
+    b, _ = restored.segment_starts_stratified(2, 8, 2)
+    np.testing.assert_array_equal(a, b)
+    # The rollout of the first update is now one rollout old: its other half is used, none of the first.
+    old = a[a < 8]
+    assert set(old.tolist()).isdisjoint(first.tolist()) and len(old) == len(first) == 2
+    del restored.__dict__["block_orders"]  # a replay pickled before the attribute existed
+    starts, _ = restored.segment_starts_stratified(2, 8, 2)
+    assert len(starts) == 4
+
+
+def test_stratified_segment_length_must_divide_the_rollout() -> None:
+    buffer = BehaviourReplayBuffer(16, OBS, ACT, n_envs=1)
+    fill(buffer, 8)
+    with pytest.raises(ValueError, match="segment length"):
+        buffer.segment_starts_stratified(3, 8, 2)

@@ -6,6 +6,7 @@ import torch as th
 from torch.distributions import Bernoulli, Categorical, Normal
 
 from sb3_offppo.objective import (
+    approximate_kl,
     clipped_surrogate,
     distribution_kl,
     effective_sample_size,
@@ -144,3 +145,22 @@ def test_distribution_kl_closed_forms() -> None:
     b0, b1 = th.tensor([[0.2, 0.9]]), th.tensor([[0.5, 0.5]])
     bernoulli = (b0 * th.log(b0 / b1) + (1 - b0) * th.log((1 - b0) / (1 - b1))).sum(dim=1)
     th.testing.assert_close(distribution_kl(Bernoulli(probs=b0), Bernoulli(probs=b1)), bernoulli)
+
+
+def test_weighted_approximate_kl_is_unbiased_for_actions_drawn_from_mu() -> None:
+    """Issue 30, item 3: PPO's estimator averaged over actions from mu estimates KL(pi_old || pi) only
+    on-policy; weighted by w = pi_old/mu it matches the closed form (torch's Normal KL) off-policy too."""
+    th.manual_seed(0)
+    mu, pi_old, pi = Normal(0.4, 1.3), Normal(0.0, 1.0), Normal(0.15, 0.9)
+    actions = mu.sample((400_000,))
+    log_pi, log_old, log_mu = pi.log_prob(actions), pi_old.log_prob(actions), mu.log_prob(actions)
+    exact = float(th.distributions.kl_divergence(pi_old, pi))
+    weighted = float(approximate_kl(log_pi, log_old, th.exp(log_old - log_mu)))
+    unweighted = float(approximate_kl(log_pi, log_old))
+    assert weighted == pytest.approx(exact, rel=0.02)
+    assert abs(unweighted - exact) > 0.1 * exact  # the bias the weights remove
+    # On-policy (w = 1, or no weights) it is PPO's estimator: mean((r - 1) - log r).
+    ratio = th.exp(log_pi - log_old)
+    assert float(approximate_kl(log_pi, log_old, th.ones_like(log_pi))) == pytest.approx(
+        float(th.mean((ratio - 1) - th.log(ratio))), rel=1e-6
+    )

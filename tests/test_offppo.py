@@ -24,6 +24,7 @@ from stable_baselines3.common.envs import (
     SimpleMultiObsEnv,
 )
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from sb3_offppo import OffPolicyPPO, TrainingDivergedError
@@ -65,9 +66,10 @@ OFF_POLICY_KEYS = {
 def test_every_action_space_trains_off_policy(env: gym.Env) -> None:
     model = OffPolicyPPO("MlpPolicy", env, buffer_size=96, **SMALL).learn(160)
     stats = model.last_update_stats
-    # By the last update the replay holds older rollouts: data age > 0, weights differ from 1.
+    # By the last update the replay holds older rollouts: data age > 0, weights differ from 1. (The ESS
+    # of weights within 1e-3 of 1 can round to 1.0 in float32, hence <= 1.)
     assert stats["data_age"] > 0
-    assert stats["weight_max"] > 1.0 and 0 < stats["ess"] < 1.0
+    assert stats["weight_max"] > 1.0 and 0 < stats["ess"] <= 1.0
     assert stats["kl_pi_old_pi_new"] > 0
     assert set(model.logger.name_to_value) >= PPO_TRAIN_KEYS | OFF_POLICY_KEYS
 
@@ -294,6 +296,12 @@ def test_identity_env_is_solved() -> None:
         (dict(batch_size=1, n_steps=32), "batch_size"),
         (dict(learning_rate=-1.0), "learning_rate"),
         (dict(target_kl=0.0), "target_kl"),
+        (dict(lr_adaptation="entropy"), "lr_adaptation"),
+        (dict(lr_adaptation="kl", lr_adaptation_factor=1.0), "lr_adaptation_factor"),
+        (dict(lr_adaptation="kl", lr_target=-0.01), "lr_target"),
+        (dict(lr_adaptation="tv", lr_bounds=(1e-2, 1e-6)), "lr_bounds"),
+        (dict(lr_adaptation="tv", lr_bounds=(0.0, 1e-2)), "lr_bounds"),
+        (dict(lr_target=0.01), "lr_target"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_parameter(kwargs: dict, name: str) -> None:
@@ -347,7 +355,8 @@ def test_divergence_raises_at_the_update_that_diverged(nan_at_step: int) -> None
     """A NaN gradient (standing in for an exploding update) must stop training with our error at the
     update where it happened: at gradient step 1 of 4, torch's distribution check fires at the next
     minibatch; at step 4, the last of the update, only the end-of-update check can see it."""
-    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL)  # 2 epochs x 2 minibatches per update
+    # 2 epochs x 2 minibatches per update: "uniform" draws K = 32 samples from the first update on.
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", sampling="uniform", **SMALL)
     calls = []
 
     def poison(grad: th.Tensor) -> th.Tensor:
@@ -376,13 +385,13 @@ def test_load_with_other_number_of_envs_builds_a_matching_replay(tmp_path: pathl
     assert model.replay_buffer.size() == 32
 
 
-@pytest.mark.parametrize("sampling", ["uniform", "newest_plus_uniform", "all"])
+@pytest.mark.parametrize("sampling", ["stratified", "uniform", "newest_plus_uniform", "all"])
 @pytest.mark.parametrize("advantage", ["paper", "gae"])
 def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
     model = OffPolicyPPO(
         "MlpPolicy", "Pendulum-v1", buffer_size=96, sampling=sampling, segment_length=16, advantage=advantage, **SMALL
     ).learn(4 * 32)
-    expected = {"uniform": 32, "newest_plus_uniform": 64, "all": 96}[sampling]
+    expected = {"stratified": 32, "uniform": 32, "newest_plus_uniform": 64, "all": 96}[sampling]
     assert model.last_update_stats["n_samples"] == expected
 
 
@@ -398,7 +407,9 @@ def test_advantage_normalization_receives_the_behaviour_weights(mode: str, monke
         return original(advantages, weights)
 
     monkeypatch.setattr(offppo_module, "normalize_advantages", recording)
-    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=96, advantage_normalization=mode, **SMALL).learn(4 * 32)
+    model = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", buffer_size=96, sampling="uniform", advantage_normalization=mode, **SMALL
+    ).learn(4 * 32)
     # One call per minibatch: _n_updates counts epochs (as in SB3), each of 2 minibatches of 16.
     assert len(calls) == model._n_updates * 2
     if mode == "unweighted":
@@ -423,6 +434,153 @@ def test_schedules_and_target_kl() -> None:
     assert model.logger.name_to_value["train/clip_range"] < 0.3
     assert model.logger.name_to_value["train/clip_range_vf"] == 0.5
     # A tiny KL budget stops each update in its first epoch (PPO's rule: approx_kl > 1.5 target_kl).
-    eager = OffPolicyPPO("MlpPolicy", "Pendulum-v1", learning_rate=1e-2, target_kl=1e-9, **{**SMALL, "n_epochs": 5})
+    eager = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", learning_rate=1e-2, target_kl=1e-9, sampling="uniform", **{**SMALL, "n_epochs": 5}
+    )
     eager.learn(128)
     assert eager._n_updates == 4  # one (interrupted) epoch per update instead of five
+
+
+class MatrixActionEnv(gym.Env):
+    """Box actions of shape (2, 2): the env asserts it receives them in that shape, as SB3's PPO gives them."""
+
+    observation_space = spaces.Box(-1, 1, (3,), np.float32)
+    action_space = spaces.Box(-1, 1, (2, 2), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        assert action.shape == (2, 2), action.shape
+        assert np.all(np.abs(action) <= 1)
+        self.t += 1
+        return np.full(3, self.t / 20, np.float32), -float(np.sum(action**2)), self.t >= 20, False, {}
+
+
+def test_multi_dimensional_box_actions_reach_the_env_in_their_shape() -> None:
+    """Issue 30, item 1: the flat [n_envs, 4] sample must go to the env as [n_envs, 2, 2]; the replay keeps it
+    flat with its log mu, so w = pi_old/mu is 1 on the newest data."""
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", MatrixActionEnv(), n_steps=32, batch_size=16, n_epochs=1, seed=0).learn(64)  # the env is valid
+    model = OffPolicyPPO("MlpPolicy", MatrixActionEnv(), buffer_size=32, **SMALL).learn(64)
+    assert model.replay_buffer.actions.shape == (32, 1, 4)
+    assert model.last_update_stats["weight_max"] == pytest.approx(1.0, abs=1e-5)
+    action, _ = model.predict(np.zeros(3, np.float32))
+    assert action.shape == (2, 2)
+
+
+class DropoutExtractor(BaseFeaturesExtractor):
+    """Dropout on the observations: a policy whose train and eval modes differ."""
+
+    def __init__(self, observation_space: spaces.Box) -> None:
+        super().__init__(observation_space, features_dim=int(np.prod(observation_space.shape)))
+        self.dropout = th.nn.Dropout(0.5)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.dropout(th.flatten(observations, 1))
+
+
+def test_pi_old_is_recomputed_in_the_mode_mu_was_taken_in() -> None:
+    """Issue 30, item 4: log mu is taken in eval mode at collection, so log pi_old must be too; in train mode
+    dropout made w != 1 on the newest data of a one-rollout replay."""
+    model = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", buffer_size=32, policy_kwargs=dict(features_extractor_class=DropoutExtractor), **SMALL
+    ).learn(32)
+    stats = model.last_update_stats
+    assert stats["weight_q05"] == pytest.approx(1.0, abs=1e-5) and stats["weight_max"] == pytest.approx(1.0, abs=1e-5)
+    assert stats["kl_pi_old_pi_new"] > 0  # the update moved the policy; its KL is measured in eval mode too
+
+
+class SaveAtRolloutStart(BaseCallback):
+    """Saves model and replay where the benchmark runner checkpoints: at the start of rollout ``at`` (1-based)."""
+
+    def __init__(self, directory: pathlib.Path, at: int) -> None:
+        super().__init__()
+        self.directory, self.at, self.count = directory, at, 0
+
+    def _on_rollout_start(self) -> None:
+        self.count += 1
+        if self.count == self.at:
+            self.model.save(self.directory / "model.zip")
+            self.model.save_replay_buffer(self.directory / "replay.pkl")  # type: ignore[attr-defined]
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def test_a_model_saved_at_rollout_start_resumes_with_consecutive_rollout_ids(tmp_path: pathlib.Path) -> None:
+    """Issue 30, item 5: the rollout counter moved before on_rollout_start, so a checkpoint taken there resumed
+    one rollout ahead and the replay's data_age read one rollout too old."""
+    OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(3 * 32, callback=SaveAtRolloutStart(tmp_path, at=3))
+    model = OffPolicyPPO.load(tmp_path / "model.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=5))
+    model.load_replay_buffer(tmp_path / "replay.pkl")
+    assert model._n_rollouts == 2
+    np.testing.assert_array_equal(np.unique(model.replay_buffer.rollout_ids), [0, 1])
+    model.learn(32, reset_num_timesteps=False)
+    np.testing.assert_array_equal(np.unique(model.replay_buffer.rollout_ids), [1, 2])
+    # The 2-rollout replay holds ages 0 and 1 only; "stratified" takes half of each.
+    assert model.last_update_stats["data_age"] == pytest.approx(0.5)
+
+
+def test_lr_adaptation_moves_the_rate_and_survives_save_and_load(tmp_path: pathlib.Path) -> None:
+    """A target no update can meet divides the rate by the factor after every update; the multiplier is state."""
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", lr_adaptation="kl", lr_target=1e-12, **SMALL).learn(3 * 32)
+    assert model.lr_scale == pytest.approx(1.5**-3)
+    # The third update ran with the rate left by the first two, and logged it.
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * 1.5**-2)
+    assert model.logger.name_to_value["train/learning_rate"] == pytest.approx(3e-4 * 1.5**-2)
+    assert model.logger.name_to_value["train/lr_scale"] == pytest.approx(1.5**-2)
+    model.save(tmp_path / "m.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "m.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=1))
+    assert loaded.lr_scale == pytest.approx(1.5**-3) and loaded.lr_adaptation == "kl"
+    loaded.learn(32, reset_num_timesteps=False)
+    assert loaded.policy.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * 1.5**-3)
+    # Off by default: the schedule as given.
+    plain = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(64)
+    assert plain.lr_scale == 1.0 and plain.policy.optimizer.param_groups[0]["lr"] == 3e-4
+
+
+def test_total_variation_matches_geppos_form() -> None:
+    """train/tv is GePPO's 0.5 * mean(|pi/mu - pi_old/mu|) over the update's data, recomputed here from the
+    replay's arrays with a copy of the policy taken before the update."""
+    import copy
+
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=64, sampling="all", **SMALL).learn(96)
+    old_policy = copy.deepcopy(model.policy)
+    model.train()
+    replay = model.replay_buffer
+    order = (np.arange(replay.size()) + replay._oldest_row()) % replay.capacity
+    obs = th.as_tensor(replay.observations[order, 0])
+    actions = th.as_tensor(replay.actions[order, 0])
+    log_mu = th.as_tensor(replay.behaviour_log_probs[order, 0])
+    with th.no_grad():
+        old_policy.set_training_mode(False)
+        model.policy.set_training_mode(False)
+        log_old = old_policy.get_distribution(obs).log_prob(actions)
+        log_new = model.policy.get_distribution(obs).log_prob(actions)
+    expected = 0.5 * th.mean(th.abs(th.exp(log_new - log_mu) - th.exp(log_old - log_mu)))
+    assert model.last_update_stats["tv"] == pytest.approx(float(expected), rel=1e-4)
+
+
+def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 30, item 6: train/approx_kl is the mean over the last epoch's minibatches (PPO's convention), of the
+    w-weighted estimator (item 3)."""
+    import sb3_offppo.offppo as offppo_module
+
+    values: list[float] = []
+    original = offppo_module.approximate_kl
+
+    def recording(log_prob: th.Tensor, old_log_prob: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
+        assert weights is not None  # the importance weights reach the estimator
+        value = original(log_prob, old_log_prob, weights)
+        values.append(float(value))
+        return value
+
+    monkeypatch.setattr(offppo_module, "approximate_kl", recording)
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=32, n_steps=32, batch_size=8, n_epochs=3, seed=0)
+    model.learn(32)
+    assert len(values) == 3 * 4
+    assert model.last_update_stats["approx_kl"] == pytest.approx(np.mean(values[-4:]), rel=1e-6)
