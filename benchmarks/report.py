@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from benchmarks import efficiency
 from benchmarks.runner import DEFAULT_RESULTS, atomic_write_text, parse_seeds, read_json, run_dir_of, run_status
 
 #: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
@@ -66,6 +67,13 @@ and anything not run says so. Definitions used throughout:
   interquartile mean (IQM) with a 95% stratified-bootstrap confidence interval (`rliable`).
 - **Learning curves**: mean over seeds of the evaluation return, 95% bootstrap CI band (`rliable`).
 - **KL**: `kl_pi_old_pi_new` of `updates.csv`, the exact KL(pi_old || pi_new) of each update on its states.
+- **Sample-efficiency ratio** (grids with `efficiency_target`, e.g. `main/ppo`): the target is that variant's return
+  at the end of its budget (IQM over its seeds of the mean of each seed's last five evaluations); a variant's steps
+  to target are the first evaluation step at which its seed-IQM evaluation curve, averaged over five evaluations,
+  reaches it; the ratio is the target's budget over those steps, with a 95% bootstrap interval over seeds (0: the
+  resampled curve does not reach it). Minutes to target: training wall-clock of each seed until its own
+  five-evaluation average reaches it.
+- **Reference rows** of a grid with a shorter budget than the referenced runs are cut to the grid's budget.
 """
 
 
@@ -92,6 +100,20 @@ class Run:
     @property
     def key(self) -> tuple[str, str, str]:
         return self.spec["grid"], self.spec["env_id"], self.spec["variant"]
+
+
+def cut_to_budget(run: Run, budget: float | None) -> Run:
+    """The run as if it had stopped at ``budget`` steps (a reference beside a grid with a shorter budget): its
+    evaluations up to the first one at or past the budget (within half an evaluation interval), its episodes and
+    updates up to there. A run within the budget is returned as it is."""
+    if budget is None or float(run.spec["n_timesteps"]) <= float(budget):
+        return run
+    limit = float(budget) + float(run.spec.get("eval_freq", 0)) / 2
+    cut = {
+        name: frame[frame["timesteps"] <= limit] if "timesteps" in frame else frame
+        for name, frame in (("evals", run.evals), ("episodes", run.episodes), ("updates", run.updates))
+    }
+    return dataclasses.replace(run, spec={**run.spec, "n_timesteps": int(float(budget))}, **cut)
 
 
 def diverged_at(run: Run) -> int | None:
@@ -504,7 +526,8 @@ class ReportBuilder:
                 for env_id, by_variant in finished.items():
                     runs = other_finished.get(env_id, {}).get(variant, [])
                     seeds = grid_seeds(g, env_id)
-                    by_variant[label] = [r for r in runs if r.spec["seed"] in seeds]
+                    budget = g.get("n_timesteps")
+                    by_variant[label] = [cut_to_budget(r, budget) for r in runs if r.spec["seed"] in seeds]
         return finished, variants
 
     def status_cell(self, grid: str, env_id: str, variant: str) -> str:
@@ -712,6 +735,7 @@ class ReportBuilder:
         lines += self._final_return_table(
             finished, variants, mean_eval_return, "Mean evaluation return over training (area under the curve / budget)"
         )
+        lines += self._efficiency(grid, finished, variants)
         lines += self._threshold_and_wallclock(finished, variants)
         lines += self._per_seed(finished, variants)
         lines += self._figures(grid, finished)
@@ -750,6 +774,52 @@ class ReportBuilder:
                 "",
             ]
         return [*lines, md_table(["variant", *finished], rows), ""]
+
+    def _efficiency(self, grid: str, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
+        """Sample-efficiency ratio against the grid's ``efficiency_target`` (``grid/variant``), per task."""
+        target_label = self.grids[grid].get("efficiency_target")
+        if not target_label:
+            return []
+        other, target_variant = str(target_label).split("/", 1)
+        reference = self.finished(other) if other in self.grids else {}
+        lines = [f"### Sample efficiency against `{target_label}` at the end of its budget", ""]
+        rows: list[list[str]] = []
+        targets: list[str] = []
+        cells: dict[tuple[str, str], str] = {}
+        for env_id, by_variant in finished.items():
+            ref_runs = [r for r in reference.get(env_id, {}).get(target_variant, []) if not r.evals.empty]
+            if not ref_runs:
+                continue
+            budget = float(ref_runs[0].spec["n_timesteps"])
+            target = efficiency.target_return([r.evals["mean_return"].to_numpy() for r in ref_runs])
+            targets.append(f"{env_id} {target:.0f} ({len(ref_runs)} seeds, {budget / 1000:g}k steps)")
+            for variant, runs in by_variant.items():
+                matrix = _curve_matrix(runs, "timesteps", "mean_return", lambda r: r.evals)
+                if matrix is None:
+                    continue
+                steps, returns = matrix
+                point, low, high = efficiency.efficiency_ratio(steps, returns, target, budget, reps=self.reps)
+                reached = efficiency.steps_to_target(steps, returns, target)
+                minutes = [
+                    efficiency.minutes_to_target(
+                        r.evals["timesteps"].to_numpy(),
+                        r.evals["mean_return"].to_numpy(),
+                        r.evals["wall_s"].to_numpy(),
+                        target,
+                    )
+                    for r in runs
+                    if "wall_s" in r.evals
+                ]
+                hit = [m for m in minutes if m is not None]
+                when = f"at {_steps(reached)}" if reached else f"not within {_steps(float(steps[-1]))}"
+                wall = f"; {len(hit)}/{len(runs)} seeds, median {np.median(hit):.0f} min" if hit else f"; 0/{len(runs)} seeds"
+                cells[(env_id, variant)] = f"{point:.2f} [{low:.2f}, {high:.2f}] ({when}{wall})"
+        if not cells:
+            return []
+        envs = [e for e in finished if any(k[0] == e for k in cells)]
+        rows = [[v, *(cells.get((e, v), "not run") for e in envs)] for v in variants]
+        lines += [f"Targets: {'; '.join(targets)}.", "", md_table(["variant", *envs], rows), ""]
+        return lines
 
     def _threshold_and_wallclock(self, finished: dict[str, dict[str, list[Run]]], variants: list[str]) -> list[str]:
         envs = [e for e in finished if task_of(e) in THRESHOLDS]

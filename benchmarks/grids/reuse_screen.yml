@@ -51,3 +51,6 @@ variants:
     algo: ppo_adaptive
     hyperparams: ppo
     overrides: {lr_adaptation: tv}
+# The report's sample-efficiency ratio against main.yml's PPO at 1M steps (issue 27): a variant that reaches
+# main/ppo's 1M return within this grid's 300k steps has a ratio of at least 3.3.
+efficiency_target: main/ppo

@@ -1,0 +1,79 @@
+"""The sample-efficiency ratio of issue 27, as pure functions of evaluation curves.
+
+- **Target**: a reference's return at the end of its budget: the IQM over seeds of the mean of each seed's last
+  five evaluations (main.yml's PPO at 1M steps).
+- **Steps to target** of a set of seeds: their seed-IQM evaluation curve (the IQM across seeds at each evaluation),
+  averaged over a trailing window of five evaluations; the first evaluation step at which that average reaches the
+  target. ``None`` if it never does within the runs' budget.
+- **Ratio**: the reference's budget divided by the steps to target; with a 95% percentile-bootstrap interval over
+  seeds (seeds resampled with replacement; a resample whose curve never reaches the target counts as ratio 0, so a
+  lower bound of 0 reads "may not reach it").
+- **Minutes to target** of one seed: the training wall-clock (``evals.csv``'s ``wall_s``) at the first evaluation
+  where its own five-evaluation average reaches the target.
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.stats import trim_mean
+
+WINDOW = 5
+
+
+def iqm(values: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """Interquartile mean (the mean of the middle 50%, as rliable's ``aggregate_iqm``)."""
+    return np.asarray(trim_mean(values, 0.25, axis=axis))
+
+
+def target_return(final_curves: Sequence[np.ndarray]) -> float:
+    """IQM over seeds of the mean of each seed's last :data:`WINDOW` evaluation returns."""
+    if not final_curves:
+        raise ValueError("target_return needs at least one curve")
+    return float(iqm(np.array([np.mean(np.asarray(c, dtype=float)[-WINDOW:]) for c in final_curves])))
+
+
+def trailing_mean(curve: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Mean of the last ``window`` values at each point (fewer at the start)."""
+    curve = np.asarray(curve, dtype=float)
+    sums = np.cumsum(np.insert(curve, 0, 0.0))
+    idx = np.arange(1, len(curve) + 1)
+    start = np.maximum(idx - window, 0)
+    return (sums[idx] - sums[start]) / (idx - start)
+
+
+def first_reaching(steps: np.ndarray, curve: np.ndarray, target: float) -> float | None:
+    """The first step at which ``curve`` is at least ``target``, ``None`` if it never is."""
+    hits = np.flatnonzero(np.asarray(curve) >= target)
+    return float(steps[hits[0]]) if len(hits) else None
+
+
+def steps_to_target(steps: np.ndarray, returns: np.ndarray, target: float) -> float | None:
+    """Steps at which the seed-IQM curve of ``returns`` (``[seeds, evaluations]``), averaged over five evaluations,
+    first reaches ``target``."""
+    returns = np.atleast_2d(np.asarray(returns, dtype=float))
+    return first_reaching(steps, trailing_mean(iqm(returns, axis=0)), target)
+
+
+def efficiency_ratio(
+    steps: np.ndarray, returns: np.ndarray, target: float, reference_budget: float, reps: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """``reference_budget / steps_to_target`` and its 95% percentile-bootstrap interval over seeds (0 where a
+    curve does not reach the target). The point estimate is 0 if the full set of seeds does not reach it."""
+    returns = np.atleast_2d(np.asarray(returns, dtype=float))
+    reached = steps_to_target(steps, returns, target)
+    point = reference_budget / reached if reached else 0.0
+    rng = np.random.default_rng(seed)
+    n = returns.shape[0]
+    ratios = np.empty(reps)
+    for i in range(reps):
+        sample = returns[rng.integers(0, n, size=n)]
+        at = steps_to_target(steps, sample, target)
+        ratios[i] = reference_budget / at if at else 0.0
+    low, high = np.percentile(ratios, [2.5, 97.5])
+    return float(point), float(low), float(high)
+
+
+def minutes_to_target(steps: np.ndarray, returns: np.ndarray, wall_s: np.ndarray, target: float) -> float | None:
+    """Training minutes of one seed until its own five-evaluation average first reaches ``target``."""
+    hits = np.flatnonzero(trailing_mean(returns) >= target)
+    return float(np.asarray(wall_s, dtype=float)[hits[0]] / 60) if len(hits) else None
