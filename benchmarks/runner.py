@@ -70,8 +70,9 @@ DEFAULT_RESULTS = REPO_ROOT / RESULTS_IN_REPO
 ALGOS: dict[str, str] = {
     "offppo": "sb3_offppo:OffPolicyPPO",
     "ppo": "stable_baselines3:PPO",
-    # SB3's PPO with OffPolicyPPO's lr_adaptation, for the matched baselines of issue 27.
-    "ppo_adaptive": "benchmarks.adaptive_ppo:AdaptiveStepSizePPO",
+    # SB3's PPO with OffPolicyPPO's mechanisms that are not reuse (lr_adaptation, log_std_change_limit), for the
+    # matched baselines of issue 27 (grid variants ppo_matched). The key keeps its first name: runs record it.
+    "ppo_adaptive": "benchmarks.matched_ppo:MatchedPPO",
     "a2c": "stable_baselines3:A2C",
     "sac": "stable_baselines3:SAC",
     "td3": "stable_baselines3:TD3",

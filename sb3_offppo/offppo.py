@@ -28,6 +28,7 @@ from sb3_offppo.objective import (
     normalize_advantages,
     weight_quantiles,
 )
+from sb3_offppo.std_bound import LogStdBoundMixin
 from sb3_offppo.step_size import AdaptiveStepSizeMixin
 from sb3_offppo.vtrace import successor_values, vtrace
 
@@ -100,7 +101,7 @@ def _check_int(name: str, value: Any, low: int) -> None:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
 
 
-class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
+class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     """
     Off-Policy Proximal Policy Optimization (Off-Policy PPO).
 
@@ -149,6 +150,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
     :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
     :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2)
+    :param log_std_change_limit: Bound on the change of the Gaussian policy's ``log_std`` parameter per update
+        (:mod:`sb3_offppo.std_bound`): after every optimiser step it is projected into ``log_std_old +- limit``, so
+        the std changes by at most ``exp(limit)`` per update (``None``: no bound). Box actions only.
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
         ``None``: 2 rollouts.
@@ -216,6 +220,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         lr_target: float | None = None,
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
+        log_std_change_limit: float | None = None,
         buffer_size: int | None = None,
         sampling: str = "stratified",
         segment_length: int | None = None,
@@ -261,6 +266,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
         self.advantage_normalization = advantage_normalization
         self.target_kl = target_kl
         self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
+        self._init_log_std_bound(log_std_change_limit)
         self.buffer_size = buffer_size
         self.sampling = sampling
         self.segment_length = segment_length
@@ -358,6 +364,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, use_sde=self.use_sde, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        self._check_log_std_bound()
         self._maybe_recommend_cpu()
         # Schedules for policy/value clipping, as in PPO._setup_model.
         self.clip_range = FloatSchedule(self.clip_range)
@@ -454,7 +461,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.
-        return [*super()._excluded_save_params(), "last_update_stats"]
+        return [*super()._excluded_save_params(), "last_update_stats", *self._log_std_bound_excluded()]
 
     # ------------------------------------------------------------------ collection
     def collect_rollouts(
@@ -654,7 +661,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             # Switch to train mode (this affects batch norm / dropout)
             self.policy.set_training_mode(True)
             # N epochs of minibatches of M on Eq. (12) and the value regression.
+            self._begin_log_std_bound()
             losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
+            log_std_change = self._end_log_std_bound()
         except ValueError as error:
             # NaN parameters surface mid-update as torch's "invalid values" of a distribution.
             if self._parameters_finite():
@@ -665,6 +674,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, OnPolicyAlgorithm):
             raise self._diverged_error()
         self._log_update(batch, losses, loss, clip_range, clip_range_vf)
         stats = self.last_update_stats
+        if log_std_change is not None:
+            stats["log_std_change"] = log_std_change
+            self.logger.record("train/log_std_change", log_std_change)
         self._adapt_step_size(stats["kl_pi_old_pi_new"], stats["tv"], clip_range)
 
     def _parameters_finite(self) -> bool:

@@ -584,3 +584,32 @@ def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch
     model.learn(32)
     assert len(values) == 3 * 4
     assert model.last_update_stats["approx_kl"] == pytest.approx(np.mean(values[-4:]), rel=1e-6)
+
+
+def test_log_std_change_limit_bounds_each_updates_change_of_the_std(tmp_path: pathlib.Path) -> None:
+    """Issue 27, item 4: with a large learning rate the log-std moves far in one update; with the bound it moves at
+    most the limit from where the update started, in every update, and the bound survives save and load."""
+    fast = dict(SMALL, learning_rate=3e-2)
+    free = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **fast)
+    start = free.policy.log_std.detach().clone()
+    free.learn(32)
+    assert float((free.policy.log_std.detach() - start).abs().max()) > 0.05
+    bounded = OffPolicyPPO("MlpPolicy", "Pendulum-v1", log_std_change_limit=0.01, **fast)
+    for _ in range(3):
+        before = bounded.policy.log_std.detach().clone()
+        bounded.learn(32, reset_num_timesteps=False)
+        change = float((bounded.policy.log_std.detach() - before).abs().max())
+        assert change <= 0.01 + 1e-6
+        assert bounded.last_update_stats["log_std_change"] == pytest.approx(change, abs=1e-7)
+    assert bounded.logger.name_to_value["train/log_std_change"] == pytest.approx(change, abs=1e-7)
+    bounded.save(tmp_path / "m.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "m.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=2))
+    loaded.learning_rate = 3e-2
+    loaded._setup_lr_schedule()
+    before = loaded.policy.log_std.detach().clone()
+    loaded.learn(32, reset_num_timesteps=False)
+    assert float((loaded.policy.log_std.detach() - before).abs().max()) <= 0.01 + 1e-6
+    with pytest.raises(ValueError, match="log_std_change_limit"):
+        OffPolicyPPO("MlpPolicy", "CartPole-v1", log_std_change_limit=0.01, **SMALL)
+    with pytest.raises(ValueError, match="log_std_change_limit"):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", log_std_change_limit=-1.0, **SMALL)

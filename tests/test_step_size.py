@@ -7,7 +7,7 @@ import pytest
 import torch as th
 from stable_baselines3 import PPO
 
-from benchmarks.adaptive_ppo import AdaptiveStepSizePPO
+from benchmarks.matched_ppo import MatchedPPO
 from sb3_offppo.step_size import AdaptiveStepSize
 
 
@@ -83,14 +83,14 @@ SETTINGS = dict(n_steps=64, batch_size=32, n_epochs=2, seed=0)
 def test_adaptive_ppo_without_adaptation_is_ppo() -> None:
     """The measurement reads the rollout buffer without drawing random numbers: PPO's minibatches are unchanged."""
     ppo = PPO("MlpPolicy", "Pendulum-v1", **SETTINGS).learn(128)
-    adaptive = AdaptiveStepSizePPO("MlpPolicy", "Pendulum-v1", **SETTINGS).learn(128)
+    adaptive = MatchedPPO("MlpPolicy", "Pendulum-v1", **SETTINGS).learn(128)
     for a, b in zip(ppo.policy.parameters(), adaptive.policy.parameters(), strict=True):
         assert th.equal(a, b)
     assert adaptive.lr_scale == 1.0 and adaptive.last_update_stats["kl_pi_old_pi_new"] > 0
 
 
 def test_adaptive_ppo_applies_the_rule_to_its_measured_change_and_saves_it(tmp_path: pathlib.Path) -> None:
-    model = AdaptiveStepSizePPO("MlpPolicy", "Pendulum-v1", lr_adaptation="tv", **SETTINGS)
+    model = MatchedPPO("MlpPolicy", "Pendulum-v1", lr_adaptation="tv", **SETTINGS)
     scales = []
     for _ in range(3):
         model.learn(64, reset_num_timesteps=False)
@@ -102,6 +102,15 @@ def test_adaptive_ppo_applies_the_rule_to_its_measured_change_and_saves_it(tmp_p
         assert expected == pytest.approx(scale)
     assert scale != 1.0  # the rule acted (early PPO updates move less than eps/4 in TV)
     model.save(tmp_path / "ppo.zip")
-    assert AdaptiveStepSizePPO.load(tmp_path / "ppo.zip").lr_scale == pytest.approx(scale)
+    assert MatchedPPO.load(tmp_path / "ppo.zip").lr_scale == pytest.approx(scale)
     with pytest.raises(ValueError, match="lr_adaptation"):
-        AdaptiveStepSizePPO("MlpPolicy", "Pendulum-v1", lr_adaptation="kls")
+        MatchedPPO("MlpPolicy", "Pendulum-v1", lr_adaptation="kls")
+
+
+def test_matched_ppo_takes_the_same_log_std_bound() -> None:
+    model = MatchedPPO("MlpPolicy", "Pendulum-v1", learning_rate=3e-2, log_std_change_limit=0.01, **SETTINGS)
+    for _ in range(2):
+        before = model.policy.log_std.detach().clone()
+        model.learn(64, reset_num_timesteps=False)
+        assert float((model.policy.log_std.detach() - before).abs().max()) <= 0.01 + 1e-6
+        assert model.last_update_stats["log_std_change"] <= 0.01 + 1e-6

@@ -1,10 +1,11 @@
-"""SB3's PPO with OffPolicyPPO's step-size control, for the fair comparisons of issue 27 (``ppo_matched``).
+"""SB3's PPO with OffPolicyPPO's mechanisms that are not reuse, for the fair comparisons of issue 27 (``ppo_matched``).
 
-A change that is not reuse (here, adapting the learning rate from the measured policy change) must be given
-to PPO too, so a gain is credited to reuse only if OffPolicyPPO beats PPO with the same change. The rule is
-not copied: both classes take :class:`sb3_offppo.step_size.AdaptiveStepSizeMixin`, and this class only
-measures the update's policy change the way OffPolicyPPO does (exact ``KL(pi_old || pi_new)`` and
-``TV = 0.5 * mean(|pi/pi_old - 1|)`` over the rollout, where ``pi_old`` is the behaviour policy).
+A change that is not reuse (adapting the learning rate from the measured policy change, bounding the log-std's
+change per update) must be given to PPO too, so a gain is credited to reuse only if OffPolicyPPO beats PPO with the
+same change. Nothing is copied: both classes take :class:`sb3_offppo.step_size.AdaptiveStepSizeMixin` and
+:class:`sb3_offppo.std_bound.LogStdBoundMixin`, and this class only measures the update's policy change the way
+OffPolicyPPO does (exact ``KL(pi_old || pi_new)`` and ``TV = 0.5 * mean(|pi/pi_old - 1|)`` over the rollout, where
+``pi_old`` is the behaviour policy).
 """
 
 from typing import Any
@@ -15,13 +16,15 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 
 from sb3_offppo.objective import distribution_kl
+from sb3_offppo.std_bound import LogStdBoundMixin
 from sb3_offppo.step_size import AdaptiveStepSizeMixin
 
 
-class AdaptiveStepSizePPO(AdaptiveStepSizeMixin, PPO):
-    """SB3 PPO plus ``lr_adaptation``, ``lr_target``, ``lr_adaptation_factor`` and ``lr_bounds``, with the meaning
-    they have in :class:`sb3_offppo.OffPolicyPPO`. Every other argument is PPO's. With ``lr_adaptation=None`` it is
-    PPO exactly (the measurement reads the rollout buffer's arrays and draws no random numbers).
+class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
+    """SB3 PPO plus ``lr_adaptation``, ``lr_target``, ``lr_adaptation_factor``, ``lr_bounds`` and
+    ``log_std_change_limit``, with the meaning they have in :class:`sb3_offppo.OffPolicyPPO`. Every other argument
+    is PPO's. With both off it is PPO exactly (the measurement reads the rollout buffer's arrays and draws no random
+    numbers).
 
     ``last_update_stats`` holds the update's ``kl_pi_old_pi_new`` and ``tv`` (the benchmark runner records them
     in ``updates.csv``, as it does OffPolicyPPO's).
@@ -34,16 +37,22 @@ class AdaptiveStepSizePPO(AdaptiveStepSizeMixin, PPO):
         lr_target: float | None = None,
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
+        log_std_change_limit: float | None = None,
         **kwargs: Any,
     ) -> None:
         # Before PPO's __init__: SB3's load builds the object with _init_setup_model=False, then restores the
         # saved attributes (lr_scale among them) over these.
         self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
+        self._init_log_std_bound(log_std_change_limit)
         self.last_update_stats: dict[str, float] = {}
         super().__init__(*args, **kwargs)
 
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._check_log_std_bound()
+
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "last_update_stats"]
+        return [*super()._excluded_save_params(), "last_update_stats", *self._log_std_bound_excluded()]
 
     def _rollout_tensors(self) -> tuple[Any, th.Tensor, th.Tensor]:
         """States, actions and ``log pi_old`` of the rollout, flattened, read without ``RolloutBuffer.get``
@@ -65,11 +74,16 @@ class AdaptiveStepSizePPO(AdaptiveStepSizeMixin, PPO):
         states, actions, old_log_prob = self._rollout_tensors()
         with th.no_grad():
             old_distribution = self.policy.get_distribution(states).distribution
+        self._begin_log_std_bound()
         super().train()
+        log_std_change = self._end_log_std_bound()
         with th.no_grad():
             new = self.policy.get_distribution(states)
             kl = float(distribution_kl(old_distribution, new.distribution).mean())
             ratio = th.exp(new.log_prob(actions) - old_log_prob)
             tv = float(0.5 * (ratio - 1).abs().mean())
         self.last_update_stats = {"kl_pi_old_pi_new": kl, "tv": tv}
+        if log_std_change is not None:
+            self.last_update_stats["log_std_change"] = log_std_change
+            self.logger.record("train/log_std_change", log_std_change)
         self._adapt_step_size(kl, tv, clip_range)
