@@ -103,6 +103,21 @@ def effective_sample_size(weights: th.Tensor) -> th.Tensor:
     return weights.sum() ** 2 / (n * (weights**2).sum()).clamp(min=th.finfo(weights.dtype).tiny)
 
 
+def effective_sample_size_by_group(weights: th.Tensor, groups: th.Tensor, n_groups: int) -> th.Tensor:
+    """:func:`effective_sample_size` of each group's weights (e.g. each stored rollout, by age); 1 for an empty group.
+
+    :param weights: ``[n]`` weights ``w``.
+    :param groups: ``[n]`` integer group of each weight, in ``[0, n_groups)``.
+    :return: ``[n_groups]``.
+    """
+    groups = groups.long()
+    sums = th.zeros(n_groups, dtype=weights.dtype, device=weights.device).index_add_(0, groups, weights)
+    squares = th.zeros_like(sums).index_add_(0, groups, weights**2)
+    counts = th.zeros_like(sums).index_add_(0, groups, th.ones_like(weights))
+    ess = sums**2 / (counts * squares).clamp(min=th.finfo(weights.dtype).tiny)
+    return th.where(counts > 0, ess, th.ones_like(ess))
+
+
 def weight_quantiles(weights: th.Tensor, quantiles: tuple[float, ...] = (0.05, 0.5, 0.95)) -> th.Tensor:
     """Quantiles of ``w`` (computed on at most 2^24 samples, torch.quantile's limit)."""
     flat = weights.flatten()

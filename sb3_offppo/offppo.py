@@ -24,6 +24,7 @@ from sb3_offppo.objective import (
     clipped_surrogate,
     distribution_kl,
     effective_sample_size,
+    effective_sample_size_by_group,
     importance_weights,
     normalize_advantages,
     weight_quantiles,
@@ -46,8 +47,9 @@ class UpdateBatch(NamedTuple):
     :param advantages: ``[N]`` ``A_j`` (the paper's or the GAE-like form).
     :param weights: ``[N]`` ``w_j = pi_old/mu`` (capped if ``weight_cap``).
     :param old_distribution: ``pi_old(.|s_j)`` (torch distribution), for the exact KL after the update.
-    :param log_rhos: ``[L, B]`` ``log(pi_old/mu)`` before any truncation.
-    :param ages: ``[L, B]`` age of each step in rollouts.
+    :param log_rhos: ``[L, B]`` ``log(pi_old/mu)`` before any truncation (flat ``[N]`` once
+        ``min_rollout_ess`` has left samples out).
+    :param ages: ``[L, B]`` age of each step in rollouts (flat ``[N]`` likewise).
     """
 
     observations: th.Tensor | TensorDict
@@ -153,6 +155,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param log_std_change_limit: Bound on the change of the Gaussian policy's ``log_std`` parameter per update
         (:mod:`sb3_offppo.std_bound`): after every optimiser step it is projected into ``log_std_old +- limit``, so
         the std changes by at most ``exp(limit)`` per update (``None``: no bound). Box actions only.
+    :param min_rollout_ess: ESS-aware staleness: an update leaves out every stored rollout whose normalised
+        effective sample size of ``w = pi_old/mu`` (:func:`sb3_offppo.objective.effective_sample_size`) is below
+        this level (in ``(0, 1]``; ``None``: FIFO position alone decides). The newest rollout (``w = 1``) is never
+        left out. Logged: ``train/stale_fraction`` (samples left out) and ``train/min_rollout_ess``.
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
         ``None``: 2 rollouts.
@@ -221,6 +227,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
         log_std_change_limit: float | None = None,
+        min_rollout_ess: float | None = None,
         buffer_size: int | None = None,
         sampling: str = "stratified",
         segment_length: int | None = None,
@@ -267,6 +274,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.target_kl = target_kl
         self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
         self._init_log_std_bound(log_std_change_limit)
+        self.min_rollout_ess = min_rollout_ess
+        self._stale_stats: dict[str, float] = {}
         self.buffer_size = buffer_size
         self.sampling = sampling
         self.segment_length = segment_length
@@ -323,6 +332,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             raise ValueError("batch_size must be >= 2 with normalize_advantage=True (the std of one advantage is 0)")
         if self.buffer_size is not None:
             _check_int("buffer_size", self.buffer_size, 1)
+        if self.min_rollout_ess is not None:
+            _check_float("min_rollout_ess", self.min_rollout_ess, 0.0, 1.0, low_open=True)
 
     def _validate_env_arguments(self) -> None:
         """Checks that need the spaces and the number of envs (run when the model is built)."""
@@ -461,7 +472,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.
-        return [*super()._excluded_save_params(), "last_update_stats", *self._log_std_bound_excluded()]
+        return [*super()._excluded_save_params(), "last_update_stats", "_stale_stats", *self._log_std_bound_excluded()]
 
     # ------------------------------------------------------------------ collection
     def collect_rollouts(
@@ -658,6 +669,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             # make w != 1 on the newest data and move BatchNorm's statistics over the whole replay.
             self.policy.set_training_mode(False)
             batch = self._recompute_targets(data)
+            batch = self._leave_out_stale_rollouts(batch)
             # Switch to train mode (this affects batch norm / dropout)
             self.policy.set_training_mode(True)
             # N epochs of minibatches of M on Eq. (12) and the value regression.
@@ -743,6 +755,40 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             old_distribution=old_distribution,
             log_rhos=log_rhos,
             ages=data.ages,
+        )
+
+    def _leave_out_stale_rollouts(self, batch: UpdateBatch) -> UpdateBatch:
+        """``min_rollout_ess``: drop the samples of every stored rollout whose ESS of ``w`` is below the level.
+
+        V-trace has already run on the whole segments (its targets stay those of the full data); only the
+        gradient steps and the diagnostics see fewer samples. The ESS is that of the untruncated ``w``."""
+        self._stale_stats = {}
+        if self.min_rollout_ess is None:
+            return batch
+        ages = batch.ages.reshape(-1).long()
+        n_ages = int(ages.max()) + 1
+        with th.no_grad():
+            ess = effective_sample_size_by_group(th.exp(batch.log_rhos.reshape(-1)), ages, n_ages)
+            keep = ess[ages] >= self.min_rollout_ess
+            keep |= ages == 0  # the newest rollout is on-policy: never stale
+        self._stale_stats = {"stale_fraction": float(1 - keep.float().mean()), "min_rollout_ess": float(ess.min())}
+        if bool(keep.all()):
+            return batch
+        index = th.nonzero(keep).flatten()
+        observations = self._index_obs(batch.observations, index)
+        with th.no_grad():
+            old_distribution = self.policy.get_distribution(observations).distribution
+        return UpdateBatch(
+            observations=observations,
+            actions=batch.actions[index],
+            old_log_prob=batch.old_log_prob[index],
+            old_values=batch.old_values[index],
+            returns=batch.returns[index],
+            advantages=batch.advantages[index],
+            weights=batch.weights[index],
+            old_distribution=old_distribution,
+            log_rhos=batch.log_rhos.reshape(-1)[index],
+            ages=batch.ages.reshape(-1)[index],
         )
 
     def _gradient_steps(
@@ -860,6 +906,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 "rho_clip_fraction": (batch.log_rhos > np.log(self.rho_bar)).float().mean(),
             }
         stats = {key: float(value) for key, value in stats_tensors.items()}
+        stats.update(self._stale_stats)
         stats["explained_variance"] = float(explained_variance(batch.old_values.cpu().numpy(), batch.returns.cpu().numpy()))
         stats["n_samples"] = float(batch.returns.shape[0])
         self.last_update_stats = stats

@@ -10,6 +10,7 @@ from sb3_offppo.objective import (
     clipped_surrogate,
     distribution_kl,
     effective_sample_size,
+    effective_sample_size_by_group,
     importance_weights,
     normalize_advantages,
     weight_quantiles,
@@ -164,3 +165,13 @@ def test_weighted_approximate_kl_is_unbiased_for_actions_drawn_from_mu() -> None
     assert float(approximate_kl(log_pi, log_old, th.ones_like(log_pi))) == pytest.approx(
         float(th.mean((ratio - 1) - th.log(ratio))), rel=1e-6
     )
+
+
+def test_effective_sample_size_by_group_against_each_groups_own() -> None:
+    th.manual_seed(0)
+    weights = th.rand(50) * 3
+    groups = th.randint(0, 3, (50,))
+    by_group = effective_sample_size_by_group(weights, groups, 4)  # group 3 is empty
+    for g in range(3):
+        assert float(by_group[g]) == pytest.approx(float(effective_sample_size(weights[groups == g])), rel=1e-6)
+    assert float(by_group[3]) == 1.0

@@ -613,3 +613,20 @@ def test_log_std_change_limit_bounds_each_updates_change_of_the_std(tmp_path: pa
         OffPolicyPPO("MlpPolicy", "CartPole-v1", log_std_change_limit=0.01, **SMALL)
     with pytest.raises(ValueError, match="log_std_change_limit"):
         OffPolicyPPO("MlpPolicy", "Pendulum-v1", log_std_change_limit=-1.0, **SMALL)
+
+
+def test_min_rollout_ess_leaves_out_the_stale_rollouts_only() -> None:
+    """Issue 27, item 3: an update leaves out every stored rollout whose ESS of w is below the level, never the
+    newest; at level 1 every older rollout (ESS < 1 once the policy moved) is left out, at a tiny level none."""
+    settings = dict(SMALL, learning_rate=3e-3)
+    strict = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=96, sampling="all", min_rollout_ess=1.0, **settings)
+    strict.learn(4 * 32)
+    stats = strict.last_update_stats
+    assert stats["min_rollout_ess"] < 1.0
+    assert stats["stale_fraction"] == pytest.approx(2 / 3)  # of 3 stored rollouts, only the newest is kept
+    assert stats["n_samples"] == 32 and stats["data_age"] == 0.0
+    lenient = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=96, sampling="all", min_rollout_ess=1e-9, **settings)
+    lenient.learn(4 * 32)
+    assert lenient.last_update_stats["stale_fraction"] == 0.0 and lenient.last_update_stats["n_samples"] == 96
+    with pytest.raises(ValueError, match="min_rollout_ess"):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", min_rollout_ess=1.5, **SMALL)

@@ -30,7 +30,7 @@ checkpoint_freq: 50000
 variants:
   offppo_base:
     algo: offppo
-    overrides: &base {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null}
+    overrides: &base {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   offppo_replay1:
     algo: offppo
     overrides: {<<: *base, replay_rollouts: 1}

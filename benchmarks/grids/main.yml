@@ -24,7 +24,7 @@ variants:
     # runs already made; these are the defaults chosen by ablations_short.yml.
     # advantage_normalization was added to the pins on 2026-12-16: the spec.json of runs before lacks
     # the key, and they ran with the same 'unweighted' (the class default since the parameter exists).
-    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null}
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   ppo:
     algo: ppo
   sac:
