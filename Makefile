@@ -5,7 +5,7 @@ PYTHON ?= python
 TORCH ?= torch==2.13.0
 PYTEST_ARGS ?=
 
-.PHONY: install demo test pytest pytest-fast type lint format check-codestyle commit-checks clean
+.PHONY: install demo test pytest pytest-fast doc type lint format check-codestyle commit-checks clean
 
 install:
 	$(PYTHON) -m pip install --quiet --disable-pip-version-check "$(TORCH)" -e ".[all]"
@@ -24,6 +24,10 @@ pytest:
 pytest-fast:
 	OMP_NUM_THREADS=1 $(PYTHON) -m pytest -n 2 -m "not slow" $(PYTEST_ARGS)
 
+# The documentation site (docs/) into docs/_build/html; any warning is an error.
+doc:
+	$(PYTHON) -m sphinx -W --keep-going -b html docs docs/_build/html
+
 type:
 	mypy
 
@@ -40,4 +44,4 @@ check-codestyle:
 commit-checks: format type lint
 
 clean:
-	rm -rf build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache quickstart
+	rm -rf build dist *.egg-info .pytest_cache .mypy_cache .ruff_cache quickstart docs/_build

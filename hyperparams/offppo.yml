@@ -21,7 +21,7 @@ default:
 # hidden layers of 64 tanh units, Gaussian policy (MlpPolicy's DiagGaussian on Box actions),
 # one env. Budget: 1M steps, 10M for Humanoid (Table 1).
 # Not stated in the paper, hence not set here (OffPolicyPPO's defaults apply, see its docstring
-# and the README): the clip range (default 0.2, PPO's), replay size (buffer_size), how updates
+# and the docs' algorithm page): the clip range (default 0.2, PPO's), replay size (buffer_size), how updates
 # draw from the replay (sampling), V-trace segment length, rho_bar/c_bar (the paper's 1 is the
 # default), weight_cap, advantage form, advantage normalisation. Nor does the paper mention
 # observation or reward normalisation, so `normalize` stays off (the zoo's PPO entries turn it on).

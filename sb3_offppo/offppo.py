@@ -173,7 +173,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         drawn steps: ``2K``), or ``"all"`` (everything stored, as GePPO does: up to
         ``buffer_size / (n_steps * n_envs)`` times PPO's gradient steps per update). ``"all"`` learned
         fastest over 100k steps of Hopper-v4 but diverged (KL per update growing to NaN) at 320k in a
-        1M-step run, so the default keeps the paper's K samples per update (README, "Defaults").
+        1M-step run, so the default keeps the paper's K samples per update (docs, algorithm page, "Defaults").
     :param segment_length: Length of the V-trace segments for ``"stratified"``, ``"uniform"`` and
         ``"newest_plus_uniform"`` (``None``: ``n_steps / R`` for ``"stratified"``, or the largest divisor of ``n_steps``
         below it, and ``n_steps`` otherwise); must divide ``n_steps``. ``"all"`` traces each env's whole column.

@@ -165,7 +165,7 @@ def test_bad_sizes() -> None:
 
 @pytest.mark.parametrize("rollouts", [2, 4])
 def test_k_uniform_samples_per_update_use_each_transition_once_in_expectation(rollouts: int) -> None:
-    """Why sampling='uniform' reuses no more data than PPO (README, "Defaults"): each update draws
+    """Why sampling='uniform' reuses no more data than PPO (docs, algorithm page, "Defaults"): each update draws
     K = n_steps steps of the replay as one segment at a uniform start and each rollout adds K, so
     a transition is used in exactly one update in expectation, wherever it sits in its rollout and
     whatever the replay size. Counted here on the real buffer over many updates."""
