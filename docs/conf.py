@@ -5,7 +5,7 @@ import sys
 
 sys.path.insert(0, os.path.abspath(".."))
 
-from sb3_offppo.version import __version__  # noqa: E402
+from sb3_offppo.version import __version__
 
 project = "sb3_offppo"
 author = "sb3_offppo developers"
