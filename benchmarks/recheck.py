@@ -27,17 +27,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.runner import (
-    RunSpec,
-    algo_class,
-    cpu_model,
-    cpu_simd_flags,
-    evaluation_seed,
-    format_returns,
-    make_eval_env,
-    preprocess_hyperparams,
-    read_json,
-)
+from benchmarks.envs import algo_class, evaluation_seed, make_eval_env, preprocess_hyperparams
+from benchmarks.grid_spec import RunSpec
+from benchmarks.provenance import cpu_model, cpu_simd_flags
+from benchmarks.storage import read_json
+from benchmarks.training import format_returns
 
 
 def recheck_run(run_dir: Path) -> dict[str, Any]:

@@ -26,7 +26,8 @@ import pandas as pd
 import yaml
 
 from benchmarks import efficiency
-from benchmarks.runner import DEFAULT_RESULTS, atomic_write_text, parse_seeds, read_json, run_dir_of, run_status
+from benchmarks.grid_spec import DEFAULT_RESULTS, parse_seeds, run_dir_of
+from benchmarks.storage import atomic_write_text, read_json, run_status
 
 #: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
 THRESHOLDS: dict[str, float] = {

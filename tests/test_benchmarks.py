@@ -21,7 +21,7 @@ import torch as th
 import yaml
 from stable_baselines3 import PPO
 
-from benchmarks import report, runner
+from benchmarks import cli, envs, grid_spec, provenance, report, storage, training
 from sb3_offppo import OffPolicyPPO
 
 REPO = Path(__file__).resolve().parent.parent
@@ -74,9 +74,9 @@ def test_zoo_hyperparams_are_parsed_like_the_zoo(tmp_path: Path) -> None:
         n_timesteps=None,
         seeds=[4],
     )
-    _, specs = runner.load_grid(grid, hyperparams_dir=hp_dir)
+    _, specs = grid_spec.load_grid(grid, hyperparams_dir=hp_dir)
     assert [(s.variant, s.env_id, s.seed, s.n_timesteps) for s in specs] == [("a", "CartPole-v1", 4, 20000)]
-    kwargs, settings = runner.preprocess_hyperparams(specs[0])
+    kwargs, settings = envs.preprocess_hyperparams(specs[0])
     import torch.nn as nn
 
     assert kwargs["buffer_size"] == 3 * 128 * 2
@@ -90,11 +90,11 @@ def test_zoo_hyperparams_are_parsed_like_the_zoo(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("grid", sorted((REPO / "benchmarks" / "grids").glob("*.yml")), ids=lambda p: p.stem)
 def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) -> None:
-    data, specs = runner.load_grid(grid)
+    data, specs = grid_spec.load_grid(grid)
     assert specs, grid
     assert len({s.run_dir for s in specs}) == len(specs)
     for spec in specs:
-        runner.preprocess_hyperparams(spec)  # every string (schedules, policy_kwargs) evaluates
+        envs.preprocess_hyperparams(spec)  # every string (schedules, policy_kwargs) evaluates
     # OffPolicyPPO's open choices (its constructor arguments beyond PPO's, less the paper's rho_bar = c_bar = 1)
     # are pinned in every grid, so a later change of a class default cannot change what a rerun trains.
     # Exempt: smoke.yml's "offppo", a pipeline check that runs the class defaults on purpose.
@@ -135,7 +135,7 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
         },
     )
     results = tmp_path / "results"
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     for seed in (0, 1):
         run_dir = results / "tiny" / "CartPole-v1" / "ppo" / f"seed_{seed}"
         names = {p.name for p in run_dir.iterdir()}
@@ -144,13 +144,13 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
         done = json.loads((run_dir / "done.json").read_text())
         assert done["num_timesteps"] == 1536  # 6 rollouts of 256 cover the 1500-step budget
         assert done["steps_per_s"] > 0 and done["train_wall_s"] > 0
-        evals = runner.read_csv_rows(run_dir / "evals.csv")
+        evals = storage.read_csv_rows(run_dir / "evals.csv")
         assert [e["timesteps"] for e in evals] == [0, 512, 1024, 1536]
         assert all(e["n_episodes"] == 2 and len(str(e["returns"]).split(";")) == 2 for e in evals)
-        updates = runner.read_csv_rows(run_dir / "updates.csv")
+        updates = storage.read_csv_rows(run_dir / "updates.csv")
         assert [u["timesteps"] for u in updates] == [256 * k for k in range(1, 7)]
         assert all(u["kl_pi_old_pi_new"] > 0 and "value_loss" in u and "approx_kl" in u for u in updates)
-        episodes = runner.read_csv_rows(run_dir / "episodes.csv")
+        episodes = storage.read_csv_rows(run_dir / "episodes.csv")
         assert len(episodes) == done["n_episodes"] > 0
         assert all(e["length"] >= 1 and e["return"] == e["length"] for e in episodes)  # CartPole: +1 per step
         meta = json.loads((run_dir / "meta.json").read_text())
@@ -161,29 +161,29 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
         assert [a["versions"] for a in meta["attempts"]] == [meta["versions"]]
         assert json.loads((run_dir / "spec.json").read_text())["seed"] == seed
     seeds_returns = [
-        [e["return"] for e in runner.read_csv_rows(results / "tiny/CartPole-v1/ppo" / f"seed_{s}/episodes.csv")]
+        [e["return"] for e in storage.read_csv_rows(results / "tiny/CartPole-v1/ppo" / f"seed_{s}/episodes.csv")]
         for s in (0, 1)
     ]
     assert seeds_returns[0] != seeds_returns[1]
     sac_dir = results / "tiny" / "Pendulum-v1" / "sac" / "seed_0"
-    sac_updates = runner.read_csv_rows(sac_dir / "updates.csv")
+    sac_updates = storage.read_csv_rows(sac_dir / "updates.csv")
     assert sac_updates and all(b["timesteps"] - a["timesteps"] >= 50 for a, b in itertools.pairwise(sac_updates))
     assert "critic_loss" in sac_updates[0]
     assert (results / "tiny" / "grid.yml").exists()
 
     stamps = {p: p.stat().st_mtime_ns for p in results.rglob("done.json")}
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     assert {p: p.stat().st_mtime_ns for p in results.rglob("done.json")} == stamps
     assert all(len(attempts(p.parent)) == 1 for p in stamps)
 
     # A finished run whose results change afterwards (here: evals.csv cut back, as a checkout of an older
     # commit would) is reported as corrupted, not skipped silently nor counted in the report.
     run_dir = results / "tiny" / "CartPole-v1" / "ppo" / "seed_1"
-    assert set(json.loads((run_dir / "done.json").read_text())["sha256"]) == set(runner.RESULT_FILES)
+    assert set(json.loads((run_dir / "done.json").read_text())["sha256"]) == set(storage.RESULT_FILES)
     evals_file = run_dir / "evals.csv"
     evals_file.write_text("\n".join(evals_file.read_text().splitlines()[:2]) + "\n")
-    assert runner.run_status(run_dir) == ("corrupted", 1536)
-    assert runner.main([str(grid), "--results", str(results), "--variants", "ppo"]) == 1
+    assert storage.run_status(run_dir) == ("corrupted", 1536)
+    assert cli.main([str(grid), "--results", str(results), "--variants", "ppo"]) == 1
     out = tmp_path / "REPORT.md"
     assert report.main(["--results", str(results), "--out", str(out), "--reps", "50"]) == 0
     text = out.read_text()
@@ -204,24 +204,24 @@ def test_two_writers_of_one_file_do_not_break_each_other(tmp_path: Path, monkeyp
         real_fsync(fd)
         if not interleaved:
             interleaved.append("second")
-            runner.atomic_write_text(target, "second\n")
+            storage.atomic_write_text(target, "second\n")
 
-    monkeypatch.setattr(runner.os, "fsync", fsync_with_a_second_writer)
-    runner.atomic_write_text(target, "first\n")
+    monkeypatch.setattr(storage.os, "fsync", fsync_with_a_second_writer)
+    storage.atomic_write_text(target, "first\n")
     assert interleaved == ["second"]
     assert target.read_text(encoding="utf-8") == "first\n"  # the last os.replace wins, whole
-    runner.write_csv_atomic(target.with_suffix(".csv"), [{"timesteps": 1, "x": 2.0}])
+    storage.write_csv_atomic(target.with_suffix(".csv"), [{"timesteps": 1, "x": 2.0}])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.csv", "grid.yml"]  # no temporary file left
 
     # a writer that fails midway leaves the old file and no temporary file
-    monkeypatch.setattr(runner.os, "fsync", real_fsync)
+    monkeypatch.setattr(storage.os, "fsync", real_fsync)
 
     class Unwritable:
         def __str__(self) -> str:
             raise RuntimeError("cannot format this value")
 
     with pytest.raises(RuntimeError, match="cannot format"):
-        runner.write_csv_atomic(target, [{"timesteps": 1}, {"timesteps": Unwritable()}])
+        storage.write_csv_atomic(target, [{"timesteps": 1}, {"timesteps": Unwritable()}])
     assert target.read_text(encoding="utf-8") == "first\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["grid.csv", "grid.yml"]
     # the file gets the mode open() would give it, not mkstemp's 0600
@@ -240,24 +240,24 @@ def test_git_dirty_ignores_the_result_folders_but_not_the_code(tmp_path: Path, m
     subprocess.run([*git, "init", "-q"], cwd=repo, check=True)
     subprocess.run([*git, "add", "."], cwd=repo, check=True)
     subprocess.run([*git, "commit", "-qm", "init"], cwd=repo, check=True)
-    monkeypatch.setattr(runner, "REPO_ROOT", repo)
-    assert runner.collect_versions()["git_dirty"] is False
+    monkeypatch.setattr(provenance, "REPO_ROOT", repo)
+    assert provenance.collect_versions()["git_dirty"] is False
     # another run writing: a new result file and a committed one appended to
     (repo / "benchmarks" / "results" / "grid" / "evals.csv").write_text("timesteps\n")
     (repo / "benchmarks" / "results" / "grid" / "done.json").write_text('{"a": 1}\n')
-    assert runner.collect_versions()["git_dirty"] is False
+    assert provenance.collect_versions()["git_dirty"] is False
     (repo / "code.py").write_text("x = 2\n")
-    assert runner.collect_versions()["git_dirty"] is True
+    assert provenance.collect_versions()["git_dirty"] is True
     subprocess.run([*git, "checkout", "-q", "code.py"], cwd=repo, check=True)
     (repo / "new_module.py").write_text("y = 1\n")
-    assert runner.collect_versions()["git_dirty"] is True
+    assert provenance.collect_versions()["git_dirty"] is True
     (repo / "new_module.py").unlink()
     # a --results root elsewhere in the repository is left out too, when the run names it
     (repo / "my_results" / "grid").mkdir(parents=True)
     (repo / "my_results" / "grid" / "evals.csv").write_text("timesteps\n")
-    assert runner.collect_versions()["git_dirty"] is True
-    assert runner.collect_versions(repo / "my_results")["git_dirty"] is False
-    assert runner.collect_versions(tmp_path / "outside")["git_dirty"] is True
+    assert provenance.collect_versions()["git_dirty"] is True
+    assert provenance.collect_versions(repo / "my_results")["git_dirty"] is False
+    assert provenance.collect_versions(tmp_path / "outside")["git_dirty"] is True
 
 
 def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path) -> None:
@@ -265,16 +265,16 @@ def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path
     each CSV must keep the row count done.json recorded."""
     run_dir = tmp_path / "g" / "Hopper-v4" / "ppo" / "seed_0"
     run_dir.mkdir(parents=True)
-    runner.write_csv_atomic(run_dir / "episodes.csv", [{"timesteps": 10 * i, "return": float(i)} for i in range(5)])
-    runner.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 100 * i, "mean_return": float(i)} for i in range(3)])
-    runner.write_csv_atomic(run_dir / "updates.csv", [{"timesteps": 50 * i, "kl": 0.01} for i in range(4)])
-    runner.atomic_write_json(run_dir / "done.json", {"num_timesteps": 300, "n_episodes": 5, "n_evals": 3, "n_update_rows": 4})
-    assert runner.changed_result_files(run_dir) == []
-    assert runner.run_status(run_dir) == ("done", 300)
-    runner.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 0, "mean_return": 0.0}])
+    storage.write_csv_atomic(run_dir / "episodes.csv", [{"timesteps": 10 * i, "return": float(i)} for i in range(5)])
+    storage.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 100 * i, "mean_return": float(i)} for i in range(3)])
+    storage.write_csv_atomic(run_dir / "updates.csv", [{"timesteps": 50 * i, "kl": 0.01} for i in range(4)])
+    storage.atomic_write_json(run_dir / "done.json", {"num_timesteps": 300, "n_episodes": 5, "n_evals": 3, "n_update_rows": 4})
+    assert storage.changed_result_files(run_dir) == []
+    assert storage.run_status(run_dir) == ("done", 300)
+    storage.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 0, "mean_return": 0.0}])
     (run_dir / "updates.csv").unlink()
-    assert runner.changed_result_files(run_dir) == ["evals.csv", "updates.csv"]
-    assert runner.run_status(run_dir) == ("corrupted", 300)
+    assert storage.changed_result_files(run_dir) == ["evals.csv", "updates.csv"]
+    assert storage.run_status(run_dir) == ("corrupted", 300)
 
 
 def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -286,16 +286,16 @@ def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monke
     monkeypatch.setattr(OffPolicyPPO, "_parameters_finite", lambda self: self.num_timesteps < 512)
     grid = write_grid(tmp_path, "div", {"offppo": {"algo": "offppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     results = tmp_path / "results"
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     run_dir = results / "div" / "CartPole-v1" / "offppo" / "seed_0"
     done = json.loads((run_dir / "done.json").read_text())
     assert done["diverged"]["at_timesteps"] == 512 and "timestep 512" in done["diverged"]["message"]
     assert not (run_dir / "final_model.zip").exists() and not (run_dir / "checkpoint").exists()
     # Evaluations up to the divergence are kept; the last one is the run's final return.
-    evals = runner.read_csv_rows(run_dir / "evals.csv")
+    evals = storage.read_csv_rows(run_dir / "evals.csv")
     assert [e["timesteps"] for e in evals] == [0] and done["final_eval_mean_return"] == evals[-1]["mean_return"]
-    assert runner.run_status(run_dir) == ("done", 512)
-    assert runner.main([str(grid), "--results", str(results)]) == 0  # skipped, not retried
+    assert storage.run_status(run_dir) == ("done", 512)
+    assert cli.main([str(grid), "--results", str(results)]) == 0  # skipped, not retried
     assert len(attempts(run_dir)) == 1
 
     out = tmp_path / "REPORT.md"
@@ -308,7 +308,7 @@ def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monke
 
 
 def _run_killed(grid: Path, results: Path, kill_at: int, extra: list[str]) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, runner.KILL_ENV_VAR: str(kill_at)}
+    env = {**os.environ, training.KILL_ENV_VAR: str(kill_at)}
     return subprocess.run(
         [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), *extra],
         cwd=REPO,
@@ -358,8 +358,8 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     assert 0 < ckpt < budget
     assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists() == (algo != "ppo")
     assert (run_dir / "checkpoint" / "vecnormalize.pkl").exists() == (algo == "offppo")
-    assert runner.run_status(run_dir) == ("partial", ckpt)
-    before = {name: runner.read_csv_rows(run_dir / f"{name}.csv") for name in ("episodes", "evals", "updates")}
+    assert storage.run_status(run_dir) == ("partial", ckpt)
+    before = {name: storage.read_csv_rows(run_dir / f"{name}.csv") for name in ("episodes", "evals", "updates")}
     listed = subprocess.run(
         [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), "--list"],
         cwd=REPO,
@@ -369,7 +369,7 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     )
     assert listed.stdout.split() == ["partial", f"{ckpt}/{budget}", f"resume/Pendulum-v1/{algo}/seed_3"]
 
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     done = json.loads((run_dir / "done.json").read_text())
     assert done["num_timesteps"] >= budget and done["n_attempts"] == 2
     first, second = attempts(run_dir)
@@ -380,53 +380,53 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     if algo != "ppo":
         assert second["replay_buffer_size"] > 0  # the replay came back, not an empty buffer
     for name, rows in before.items():
-        after = runner.read_csv_rows(run_dir / f"{name}.csv")
+        after = storage.read_csv_rows(run_dir / f"{name}.csv")
         kept = [r for r in rows if r["timesteps"] <= ckpt]
         assert after[: len(kept)] == kept  # rows up to the checkpoint survive unchanged
         times = [r["timesteps"] for r in after]
         assert times == sorted(times)
         assert any(t > ckpt for t in times)
     if algo == "ppo":
-        assert runner.read_csv_rows(run_dir / "updates.csv")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
+        assert storage.read_csv_rows(run_dir / "updates.csv")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
 
 
 def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
-    _, (spec,) = runner.load_grid(grid)
+    _, (spec,) = grid_spec.load_grid(grid)
     results = tmp_path / "results"
     run_dir = results / spec.run_dir
     # Calls: run_one's check before training, then one at the start of each 256-step rollout; the
     # 4th call (the third rollout's start, at 512 steps) asks to stop, as a deadline or STOP file would.
     calls = itertools.count(1)
-    monkeypatch.setattr(runner, "stop_requested", lambda root, deadline: next(calls) >= 4)
-    assert runner.run_one(spec.to_dict(), str(results)) == f"{spec.run_dir}: stopped at 512 steps (checkpoint written)"
-    assert runner.run_status(run_dir) == ("partial", 512)
+    monkeypatch.setattr(training, "stop_requested", lambda root, deadline: next(calls) >= 4)
+    assert training.run_one(spec.to_dict(), str(results)) == f"{spec.run_dir}: stopped at 512 steps (checkpoint written)"
+    assert storage.run_status(run_dir) == ("partial", 512)
     (first,) = attempts(run_dir)
     # The attempt ends where its checkpoint is, not at the one step learn() takes before it returns.
     assert first["from_timesteps"] == 0 and first["to_timesteps"] == 512
-    assert [e["timesteps"] for e in runner.read_csv_rows(run_dir / "evals.csv")] == [0, 512]
+    assert [e["timesteps"] for e in storage.read_csv_rows(run_dir / "evals.csv")] == [0, 512]
 
-    monkeypatch.setattr(runner, "stop_requested", lambda root, deadline: False)
-    assert "done, 1536 steps" in runner.run_one(spec.to_dict(), str(results))
+    monkeypatch.setattr(training, "stop_requested", lambda root, deadline: False)
+    assert "done, 1536 steps" in training.run_one(spec.to_dict(), str(results))
     first, second = attempts(run_dir)
     assert second["from_timesteps"] == 512 and second["to_timesteps"] == 1536
-    assert [e["timesteps"] for e in runner.read_csv_rows(run_dir / "evals.csv")] == [0, 512, 1024, 1536]
+    assert [e["timesteps"] for e in storage.read_csv_rows(run_dir / "evals.csv")] == [0, 512, 1024, 1536]
 
 
 def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
-    _, (spec,) = runner.load_grid(grid)
+    _, (spec,) = grid_spec.load_grid(grid)
     run_dir = tmp_path / "results" / spec.run_dir
     run_dir.mkdir(parents=True)
-    runner.atomic_write_json(run_dir / "spec.json", {**spec.to_dict(), "n_timesteps": 99})
+    storage.atomic_write_json(run_dir / "spec.json", {**spec.to_dict(), "n_timesteps": 99})
     with pytest.raises(ValueError, match="n_timesteps"):
-        runner.run_one(spec.to_dict(), str(tmp_path / "results"))
+        training.run_one(spec.to_dict(), str(tmp_path / "results"))
     (tmp_path / "results" / "STOP").touch()
     (run_dir / "spec.json").unlink()
-    assert "stop requested" in runner.run_one(spec.to_dict(), str(tmp_path / "results"))
-    assert runner.run_status(run_dir) == ("new", 0)
+    assert "stop requested" in training.run_one(spec.to_dict(), str(tmp_path / "results"))
+    assert storage.run_status(run_dir) == ("new", 0)
 
 
 def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -434,20 +434,20 @@ def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: 
 
     grid = write_grid(tmp_path, "busy", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     results = tmp_path / "results"
-    _, (spec,) = runner.load_grid(grid)
+    _, (spec,) = grid_spec.load_grid(grid)
     run_dir = results / spec.run_dir
     run_dir.mkdir(parents=True)
     owner = {"host": socket.gethostname(), "pid": os.getppid(), "since": "then"}  # a live process that is not us
-    runner.atomic_write_json(run_dir / "lock", owner)
+    storage.atomic_write_json(run_dir / "lock", owner)
     # A second runner on the same grid (two workers given overlapping seeds): busy is no failure of the run.
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     assert "busy, not started here" in capsys.readouterr().out
     # No error.txt, no attempt in meta.json; at most the run's own spec.json, the same as the lock holder's.
     assert set(p.name for p in run_dir.iterdir()) <= {"lock", "spec.json"}
     assert not (run_dir / "spec.json").exists() or json.loads((run_dir / "spec.json").read_text()) == spec.to_dict()
     assert json.loads((run_dir / "lock").read_text()) == owner
     (run_dir / "lock").unlink()  # the other process finished or died
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     assert (run_dir / "done.json").exists() and not (run_dir / "error.txt").exists()
 
 
@@ -463,20 +463,20 @@ def test_two_runners_starting_one_run_at_once_get_one_lock(tmp_path: Path, monke
     real_link = os.link
 
     def link_after_another_runner(src: str, dst: str) -> None:
-        runner.atomic_write_json(Path(dst), other)
+        storage.atomic_write_json(Path(dst), other)
         real_link(src, dst)
 
-    monkeypatch.setattr(runner.os, "link", link_after_another_runner)
-    with pytest.raises(runner.RunBusyError, match=f"being run by pid {os.getppid()}"), runner.run_lock(run_dir):
+    monkeypatch.setattr(storage.os, "link", link_after_another_runner)
+    with pytest.raises(storage.RunBusyError, match=f"being run by pid {os.getppid()}"), storage.run_lock(run_dir):
         pytest.fail("a second lock holder was let in")
     assert json.loads((run_dir / "lock").read_text()) == other
     assert [p.name for p in run_dir.iterdir()] == ["lock"]  # no temporary file left
 
-    monkeypatch.setattr(runner.os, "link", real_link)
+    monkeypatch.setattr(storage.os, "link", real_link)
     (run_dir / "lock").unlink()  # the other runner finished
-    with runner.run_lock(run_dir):
+    with storage.run_lock(run_dir):
         assert json.loads((run_dir / "lock").read_text())["pid"] == os.getpid()
-        with runner.run_lock(run_dir):  # a lock this process left is stale for it and is taken over
+        with storage.run_lock(run_dir):  # a lock this process left is stale for it and is taken over
             assert json.loads((run_dir / "lock").read_text())["pid"] == os.getpid()
     assert not any(run_dir.iterdir())
 
@@ -499,7 +499,7 @@ def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
         n_eval_episodes=3,
     )
     results = tmp_path / "results"
-    assert runner.main([str(grid), "--results", str(results)]) == 0
+    assert cli.main([str(grid), "--results", str(results)]) == 0
     ppo_run = results / "re" / "CartPole-v1" / "ppo" / "seed_1"
     offppo_run = results / "re" / "Pendulum-v1" / "offppo" / "seed_1"
     assert (offppo_run / "final_vecnormalize.pkl").exists()
@@ -540,19 +540,19 @@ def test_recheck_re_evaluates_a_finished_run_to_its_recorded_returns(
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
     grid = write_grid(tmp_path, "ray", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
-    assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0
+    assert cli.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0
     import ray
 
     # The local instance the runner started runs its tasks at normal priority, not Ray's default nice 15.
     assert ray.get(ray.remote(num_cpus=1)(lambda: os.nice(0)).remote()) == 0
-    assert runner.main([str(grid), "--results", str(tmp_path / "local")]) == 0
+    assert cli.main([str(grid), "--results", str(tmp_path / "local")]) == 0
     run = Path("ray") / "CartPole-v1" / "ppo" / "seed_0"
     files = {name: sorted(p.name for p in (tmp_path / name / run).iterdir()) for name in ("r", "local")}
     assert files["r"] == files["local"] and "done.json" in files["r"]
     # Same seed, same process layout (one torch thread): the same training, whichever backend ran it.
-    evals = {name: runner.read_csv_rows(tmp_path / name / run / "evals.csv") for name in ("r", "local")}
+    evals = {name: storage.read_csv_rows(tmp_path / name / run / "evals.csv") for name in ("r", "local")}
     assert [e["mean_return"] for e in evals["r"]] == [e["mean_return"] for e in evals["local"]]
-    assert runner.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0  # skips the done run
+    assert cli.main([str(grid), "--results", str(tmp_path / "r"), "--backend", "ray"]) == 0  # skips the done run
     assert len(attempts(tmp_path / "r" / run)) == 1
 
 
@@ -657,28 +657,28 @@ def fake_run(
     }
     run_dir = root / grid / env_id / variant / f"seed_{seed}"
     run_dir.mkdir(parents=True)
-    runner.atomic_write_json(run_dir / "spec.json", spec)
+    storage.atomic_write_json(run_dir / "spec.json", spec)
     evals = [
         {"timesteps": i * step, "wall_s": i * 60.0, "mean_return": r, "n_episodes": 1, "returns": f"{r}"}
         for i, r in enumerate(curve)
     ]
-    runner.write_csv_atomic(run_dir / "evals.csv", evals)
-    runner.write_csv_atomic(
+    storage.write_csv_atomic(run_dir / "evals.csv", evals)
+    storage.write_csv_atomic(
         run_dir / "updates.csv", [{"timesteps": i * step, "kl_pi_old_pi_new": 0.01 / (i + 1)} for i in range(1, len(curve))]
     )
-    runner.write_csv_atomic(
+    storage.write_csv_atomic(
         run_dir / "episodes.csv", [{"timesteps": i * step, "return": r, "length": 1} for i, r in enumerate(curve)]
     )
     if attempts:
         versions = lambda cpu: {} if cpu is None else {"cpu": cpu, "torch_cpu_capability": "AVX2"}  # noqa: E731
         meta = {"attempts": [{"from_timesteps": start, "versions": versions(cpu)} for start, cpu in attempts]}
-        runner.atomic_write_json(run_dir / "meta.json", meta)
+        storage.atomic_write_json(run_dir / "meta.json", meta)
     if done:
         n = spec["n_timesteps"]
-        runner.atomic_write_json(run_dir / "done.json", {"num_timesteps": n, "steps_per_s": 500.0, "train_wall_s": n / 500.0})
+        storage.atomic_write_json(run_dir / "done.json", {"num_timesteps": n, "steps_per_s": 500.0, "train_wall_s": n / 500.0})
     else:
         (run_dir / "checkpoint").mkdir()
-        runner.atomic_write_json(run_dir / "checkpoint" / "state.json", {"num_timesteps": step})
+        storage.atomic_write_json(run_dir / "checkpoint" / "state.json", {"num_timesteps": step})
 
 
 def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
@@ -831,11 +831,11 @@ def test_report_reads_real_runner_output_of_the_process_pool(tmp_path: Path) -> 
         tmp_path, "real", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, n_timesteps=600, seeds=[5]
     )
     results = tmp_path / "results"
-    assert runner.main([str(grid), "--results", str(results), "--jobs", "2"]) == 0  # spawned worker, one run
+    assert cli.main([str(grid), "--results", str(results), "--jobs", "2"]) == 0  # spawned worker, one run
     assert report.main(["--results", str(results), "--reps", "100", "--threshold-source", "train"]) == 0
     text = (results / "REPORT.md").read_text()
     assert "| ppo | 1/1 done |" in text
-    final = runner.read_csv_rows(results / "real/CartPole-v1/ppo/seed_5/evals.csv")[-1]["mean_return"]
+    final = storage.read_csv_rows(results / "real/CartPole-v1/ppo/seed_5/evals.csv")[-1]["mean_return"]
     assert f"| CartPole-v1 | ppo | 5 | 768 | {final:.1f} |" in text
     assert np.isfinite(final)
 

@@ -1,0 +1,195 @@
+"""Grid specification: the algorithms a grid may name, a run's fully resolved spec, and the grid file's format.
+
+A grid expands to (variant x env x seed) runs, each a :class:`RunSpec` stored as ``spec.json`` in its folder
+``<results>/<grid>/<env>/<variant>/seed_<k>/`` (:func:`run_dir_of`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+RESULTS_IN_REPO = "benchmarks/results"  # relative to REPO_ROOT, as git pathspecs take it
+DEFAULT_RESULTS = REPO_ROOT / RESULTS_IN_REPO
+
+#: algorithm name -> "module:Class", imported only when a run needs it (OffPolicyPPO may not exist yet).
+ALGOS: dict[str, str] = {
+    "offppo": "sb3_offppo:OffPolicyPPO",
+    "ppo": "stable_baselines3:PPO",
+    # SB3's PPO with OffPolicyPPO's mechanisms that are not reuse (lr_adaptation, log_std_change_limit), for the
+    # matched baselines of issue 27 (grid variants ppo_matched). The key keeps its first name: runs record it.
+    "ppo_adaptive": "benchmarks.matched_ppo:MatchedPPO",
+    "a2c": "stable_baselines3:A2C",
+    "sac": "stable_baselines3:SAC",
+    "td3": "stable_baselines3:TD3",
+    "ddpg": "stable_baselines3:DDPG",
+    "trpo": "sb3_contrib:TRPO",
+}
+
+#: algorithms that update once per rollout; the others update every step, so their diagnostics are thinned.
+ON_POLICY = ("offppo", "ppo", "ppo_adaptive", "a2c", "trpo")
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Grid specification
+# Grid specification
+
+
+def run_dir_of(grid: str, env_id: str, variant: str, seed: int) -> str:
+    """A run's folder relative to the results root: ``<grid>/<env>/<variant>/seed_<k>``."""
+    return f"{grid}/{env_id}/{variant}/seed_{seed}"
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One training run, fully resolved; its JSON form is stored as ``spec.json`` in the run folder."""
+
+    grid: str
+    variant: str
+    algo: str
+    env_id: str
+    seed: int
+    n_timesteps: int
+    hyperparams: dict[str, Any]
+    hyperparams_source: str
+    eval_freq: int
+    n_eval_episodes: int
+    checkpoint_freq: int
+    diag_freq: int
+
+    @property
+    def run_dir(self) -> str:
+        return run_dir_of(self.grid, self.env_id, self.variant, self.seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        return cls(**data)
+
+
+def parse_seeds(value: str | int | Sequence[int]) -> list[int]:
+    """``[0, 1]``, ``3`` or ``"0-4,7"`` -> list of ints."""
+    if isinstance(value, int):
+        return [value]
+    if not isinstance(value, str):
+        return [int(v) for v in value]
+    seeds: list[int] = []
+    for part in value.split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = part.split("-")
+            seeds.extend(range(int(lo), int(hi) + 1))
+        elif part:
+            seeds.append(int(part))
+    return seeds
+
+
+def read_zoo_hyperparams(path: Path, env_id: str) -> tuple[dict[str, Any], str]:
+    """The entry for ``env_id`` of an rl-zoo3 hyperparameter file (falling back to ``default``, as the zoo does)."""
+    with open(path, encoding="utf-8") as f:
+        table = yaml.safe_load(f) or {}
+    if env_id in table:
+        return dict(table[env_id]), f"{path}:{env_id}"
+    if "default" in table:
+        return dict(table["default"]), f"{path}:default"
+    raise ValueError(f"no hyperparameters for {env_id} (and no 'default') in {path}")
+
+
+def load_grid(
+    grid_path: Path,
+    hyperparams_dir: Path | None = None,
+    variants: Iterable[str] | None = None,
+    envs: Iterable[str] | None = None,
+    seeds: Iterable[int] | None = None,
+) -> tuple[dict[str, Any], list[RunSpec]]:
+    """Read a grid file and expand it to run specs.
+
+    Grid file (YAML)::
+
+        name: sanity                 # results go to <results>/<name>/
+        description: ...             # copied into the report
+        hyperparams_dir: hyperparams # rl-zoo3 files <algo>.yml, relative to the repo root
+        envs: [Hopper-v4]
+        seeds: [0, 1, 2]             # or "0-9"
+        n_timesteps: 300000          # optional: overrides the files' n_timesteps
+        eval_freq: 10000             # deterministic evaluation every that many steps (and at 0 and the end)
+        n_eval_episodes: 5
+        checkpoint_freq: 50000
+        diag_freq: 0                 # min steps between two rows of updates.csv (0: every update; default
+                                     # 0 for on-policy algorithms, 1000 for those that update every step)
+        paper_table: false           # whether the report's Table 1 uses this grid
+        variants:
+          offppo_buf1:
+            algo: offppo             # key of ALGOS
+            hyperparams: offppo      # file <hyperparams_dir>/<name>.yml; default: algo; null: overrides only
+            overrides: {replay_rollouts: 1, advantage: gae}
+            # optional per variant: envs, seeds, n_timesteps, eval_freq, n_eval_episodes, checkpoint_freq, diag_freq
+
+    ``overrides`` are merged into the file's entry for the env before any preprocessing, in the files' own
+    format (strings for ``policy_kwargs`` and schedules). ``replay_rollouts: k`` stands for
+    ``buffer_size = k * n_steps * n_envs``.
+    """
+    with open(grid_path, encoding="utf-8") as f:
+        grid = yaml.safe_load(f)
+    name = str(grid["name"])
+    hp_dir = hyperparams_dir if hyperparams_dir is not None else REPO_ROOT / grid.get("hyperparams_dir", "hyperparams")
+    wanted_variants = set(variants) if variants is not None else None
+    wanted_envs = set(envs) if envs is not None else None
+    wanted_seeds = set(seeds) if seeds is not None else None
+    if wanted_variants is not None and not wanted_variants <= set(grid["variants"]):
+        raise ValueError(f"unknown variants {sorted(wanted_variants - set(grid['variants']))} in {grid_path}")
+    specs: list[RunSpec] = []
+    for variant, vdef in grid["variants"].items():
+        vdef = vdef or {}
+        algo = vdef.get("algo", variant)
+        if algo not in ALGOS:
+            raise ValueError(f"variant {variant}: unknown algo {algo!r}; known: {sorted(ALGOS)}")
+        if wanted_variants is not None and variant not in wanted_variants:
+            continue
+        hp_name = vdef.get("hyperparams", algo)
+        for env_id in vdef.get("envs", grid["envs"]):
+            if wanted_envs is not None and env_id not in wanted_envs:
+                continue
+            hyperparams: dict[str, Any]
+            if hp_name is None:
+                hyperparams, source = {}, "overrides only"
+            else:
+                hyperparams, source = read_zoo_hyperparams(Path(hp_dir) / f"{hp_name}.yml", env_id)
+            hyperparams.update(vdef.get("overrides") or {})
+            candidates = (vdef.get("n_timesteps"), grid.get("n_timesteps"), hyperparams.get("n_timesteps"))
+            n_timesteps = next((n for n in candidates if n is not None), None)
+            if n_timesteps is None:
+                raise ValueError(f"variant {variant} on {env_id}: no n_timesteps in grid, variant or hyperparameters")
+            hyperparams.pop("n_timesteps", None)
+
+            def setting(key: str, default: int, vdef: dict[str, Any] = vdef) -> int:
+                return int(vdef.get(key, grid.get(key, default)))
+
+            for seed in parse_seeds(vdef.get("seeds", grid["seeds"])):
+                if wanted_seeds is not None and seed not in wanted_seeds:
+                    continue
+                specs.append(
+                    RunSpec(
+                        grid=name,
+                        variant=variant,
+                        algo=algo,
+                        env_id=env_id,
+                        seed=seed,
+                        n_timesteps=int(float(n_timesteps)),
+                        hyperparams=json.loads(json.dumps(hyperparams)),
+                        hyperparams_source=source,
+                        eval_freq=setting("eval_freq", 10_000),
+                        n_eval_episodes=setting("n_eval_episodes", 5),
+                        checkpoint_freq=setting("checkpoint_freq", 50_000),
+                        diag_freq=setting("diag_freq", 0 if algo in ON_POLICY else 1000),
+                    )
+                )
+    return grid, specs

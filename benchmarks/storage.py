@@ -1,0 +1,265 @@
+"""Run storage: atomic files, result digests, checkpoint folders, run status and the run lock.
+
+All files are written to a temporary ``<name>.<random>.tmp`` and moved into place with ``os.replace``; the
+checkpoint folder is built as ``checkpoint.tmp/`` and swapped in whole, ``state.json`` last. ``done.json`` is
+written last and records the SHA-256 of the result files, so a later change of one is detected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import json
+import os
+import shutil
+import socket
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from benchmarks.grid_spec import RunSpec
+from benchmarks.provenance import utc_now
+
+# --------------------------------------------------------------------------------------------------------------
+# Atomic files
+
+
+# The process umask, read once (os.umask can only be read by setting it), for the mode of atomic writes.
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+@contextlib.contextmanager
+def _atomic_open(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
+    """Open a temporary file beside ``path``; on a clean exit, sync it and move it onto ``path``.
+
+    Readers see either the old file or the whole new one. The temporary name is unique per writer
+    (``<name>.<random>.tmp``), so two processes writing the same file at once (two runner commands
+    starting together both copy ``grid.yml``) cannot truncate or move each other's temporary file: the
+    last ``os.replace`` wins with a complete file. On an error the temporary file is removed.
+    """
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    tmp = Path(tmp_name)
+    try:
+        with open(fd, "w", newline=newline, encoding="utf-8") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # mkstemp makes 0600; give the mode open() would give
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see either the old file or the whole new one."""
+    with _atomic_open(path) as f:
+        f.write(text)
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_csv_atomic(path: Path, rows: Sequence[dict[str, Any]], first_columns: Sequence[str] = ("timesteps",)) -> None:
+    """Rewrite a whole CSV atomically; columns are the union of the rows' keys, ``first_columns`` first."""
+    columns = [c for c in first_columns if any(c in r for r in rows)] or list(first_columns)
+    for row in rows:
+        columns.extend(k for k in row if k not in columns)
+    with _atomic_open(path, newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def read_csv_rows(path: Path) -> list[dict[str, Any]]:
+    """Read a CSV written by :func:`write_csv_atomic`; numbers come back as int/float, empty cells are dropped."""
+    if not path.exists():
+        return []
+    rows: list[dict[str, Any]] = []
+    with open(path, newline="", encoding="utf-8") as f:
+        for raw in csv.DictReader(f):
+            rows.append({k: _parse_cell(v) for k, v in raw.items() if v not in ("", None)})
+    return rows
+
+
+def _parse_cell(value: str) -> Any:
+    for cast in (int, float):
+        with contextlib.suppress(ValueError):
+            return cast(value)
+    return value
+
+
+def read_json(path: Path) -> Any:
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Checkpoint folders
+
+
+def swap_in_checkpoint(run_dir: Path) -> None:
+    """Replace ``checkpoint/`` by the complete ``checkpoint.tmp/``; at every instant one complete one exists."""
+    current, tmp, old = run_dir / "checkpoint", run_dir / "checkpoint.tmp", run_dir / "checkpoint.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if current.exists():
+        os.replace(current, old)
+    os.replace(tmp, current)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def find_checkpoint(run_dir: Path) -> Path | None:
+    """The newest complete checkpoint folder (one whose ``state.json`` exists), if any."""
+    for name in ("checkpoint", "checkpoint.old"):
+        if (run_dir / name / "state.json").exists():
+            return run_dir / name
+    return None
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Finished runs and their status
+
+#: the files of a finished run whose SHA-256 ``done.json`` records, so that a later change is detected
+RESULT_FILES = ("episodes.csv", "evals.csv", "updates.csv", "final_model.zip")
+
+
+def file_digests(run_dir: Path) -> dict[str, str]:
+    """SHA-256 of each of the run's :data:`RESULT_FILES` that exists."""
+    return {
+        name: hashlib.sha256((run_dir / name).read_bytes()).hexdigest() for name in RESULT_FILES if (run_dir / name).exists()
+    }
+
+
+# done.json's row counts, for runs finished before it recorded digests.
+_COUNTED_FILES = {"episodes.csv": "n_episodes", "evals.csv": "n_evals", "updates.csv": "n_update_rows"}
+
+
+def _count_rows(path: Path) -> int | None:
+    if not path.exists():
+        return None
+    with path.open(newline="", encoding="utf-8") as f:
+        return sum(1 for _ in csv.DictReader(f))
+
+
+def changed_result_files(run_dir: Path, done: dict[str, Any] | None = None) -> list[str]:
+    """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``
+    (``done``: its content, if already read). Runs finished before digests were recorded are checked by the
+    weaker test their ``done.json`` allows: each CSV still has the number of rows it had at the end, which
+    catches the failure seen here (a partial snapshot restored over a finished run)."""
+    done = done if done is not None else read_json(run_dir / "done.json")
+    if "sha256" not in done:
+        return sorted(name for name, key in _COUNTED_FILES.items() if key in done and _count_rows(run_dir / name) != done[key])
+    now = file_digests(run_dir)
+    return sorted(name for name, digest in done["sha256"].items() if now.get(name) != digest)
+
+
+def finished_status(spec: RunSpec, results_root: Path) -> str:
+    """Status line of a run that has ``done.json``: skipped, or FAILED if its result files changed since."""
+    changed = changed_result_files(results_root / spec.run_dir)
+    if changed:
+        return (
+            f"{spec.run_dir}: FAILED: corrupted: {', '.join(changed)} changed after the run finished "
+            "(restore them, or move the folder away to rerun it)"
+        )
+    return f"{spec.run_dir}: already done"
+
+
+def split_finished(specs: Sequence[RunSpec], results_root: Path) -> tuple[list[RunSpec], list[str]]:
+    """(specs still to run, status lines of those with ``done.json``), for either backend."""
+    pending = [s for s in specs if not (results_root / s.run_dir / "done.json").exists()]
+    return pending, [finished_status(s, results_root) for s in specs if s not in pending]
+
+
+def run_status(run_dir: Path) -> tuple[str, int]:
+    """("done" | "corrupted" | "partial" | "new", timesteps reached) from the files alone. "corrupted": finished,
+    but a result file changed after ``done.json`` recorded its digest (e.g. a git checkout of an older version)."""
+    if (run_dir / "done.json").exists():
+        done = read_json(run_dir / "done.json")
+        return ("corrupted" if changed_result_files(run_dir, done) else "done"), int(done["num_timesteps"])
+    ckpt = find_checkpoint(run_dir)
+    if ckpt is not None:
+        return "partial", int(read_json(ckpt / "state.json")["num_timesteps"])
+    return "new", 0
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The run lock
+# One run
+
+
+class RunBusyError(RuntimeError):
+    """Another live process holds the run's lock: the run is not ours to start, and not a failure of the run."""
+
+
+@contextlib.contextmanager
+def run_lock(run_dir: Path) -> Any:
+    """Refuse to run a folder that a live process on this host is running; take over stale locks.
+
+    A free lock is taken with ``os.link`` of a complete temporary file, which fails if ``lock`` exists: of
+    two runners starting the same run at once exactly one gets it, and a lock is never seen half-written.
+    """
+    lock = run_dir / "lock"
+    host, pid = socket.gethostname(), os.getpid()
+    mine = json.dumps({"host": host, "pid": pid, "since": utc_now()}, indent=2, sort_keys=True) + "\n"
+    fd, tmp_name = tempfile.mkstemp(dir=run_dir, prefix="lock.", suffix=".tmp")
+    try:
+        with open(fd, "w", encoding="utf-8") as f:
+            f.write(mine)
+        os.link(tmp_name, lock)
+    except FileExistsError:
+        with contextlib.suppress(OSError, ValueError, KeyError):
+            owner = read_json(lock)
+            if owner["host"] == host and owner["pid"] != pid and _pid_alive(int(owner["pid"])):
+                raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}") from None
+            if owner["host"] != host and time.time() - lock.stat().st_mtime < 24 * 3600:
+                raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)") from None
+        atomic_write_text(lock, mine)  # a stale lock (dead process, or our own): take it over
+    finally:
+        Path(tmp_name).unlink(missing_ok=True)
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The grid copy beside its results
+
+
+def save_grid_copy(grid: dict[str, Any], grid_path: Path, results_root: Path) -> None:
+    """Keep the grid definition (seeds, variants, description) beside its results for the report."""
+    grid_dir = results_root / str(grid["name"])
+    grid_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(grid_dir / "grid.yml", Path(grid_path).read_text(encoding="utf-8"))
+    try:
+        source = Path(grid_path).resolve().relative_to(Path.cwd())
+    except ValueError:
+        source = Path(grid_path).resolve()
+    atomic_write_text(grid_dir / "grid_source.txt", f"{source}\n")
