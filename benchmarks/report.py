@@ -11,46 +11,56 @@ The definitions used throughout are in :data:`DEFINITIONS` (printed at the top o
 from __future__ import annotations
 
 import argparse
-import contextlib
-import dataclasses
-import math
 import shlex
 import sys
-import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
-import yaml
 
 from benchmarks import efficiency
-from benchmarks.grid_spec import DEFAULT_RESULTS, parse_seeds, run_dir_of
-from benchmarks.storage import atomic_write_text, read_json, run_status
-
-#: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
-THRESHOLDS: dict[str, float] = {
-    "Swimmer": 90,
-    "Hopper": 3000,
-    "HalfCheetah": 3000,
-    "Walker2d": 3000,
-    "Ant": 3000,
-    "Humanoid": 5000,
-}
-TASKS = tuple(THRESHOLDS)
-
-#: the paper's Table 1 (thousands of steps, mean of the best 3 of 10 seeds; None = "/", not reached in budget).
-PAPER_TABLE1: dict[str, dict[str, float | None]] = {
-    "offppo": dict(zip(TASKS, (340, 210, 70, 220, 310, 2800), strict=True)),
-    "ppo": dict(zip(TASKS, (520, None, 140, 750, None, 6800), strict=True)),
-    "sac": dict(zip(TASKS, (None, 920, 70, 700, 680, 1000), strict=True)),
-    "td3": dict(zip(TASKS, (740, 380, 45, 285, 455, 950), strict=True)),
-}
-PAPER_NAMES = {"offppo": "Off-Policy PPO", "ppo": "PPO", "sac": "SAC", "td3": "TD3"}
-#: ours/paper ratio of steps to threshold within which we call the two "in agreement".
-AGREEMENT_RATIO = 1.5
-TRAIN_SMOOTHING_EPISODES = 10
+from benchmarks.figures import plot_panels
+from benchmarks.grid_spec import DEFAULT_RESULTS
+from benchmarks.run_data import (
+    CPU_NOT_RECORDED,
+    Run,
+    cut_to_budget,
+    diverged_at,
+    expected_runs,
+    grid_seeds,
+    load_grids,
+    load_runs,
+    run_cpus,
+)
+from benchmarks.stats import (
+    EARLY_PHASE,
+    LATE_PHASE,
+    TASKS,
+    THRESHOLDS,
+    _curve_matrix,
+    final_return,
+    iqm_with_ci,
+    mean_eval_return,
+    run_time_to_threshold,
+    summarize_times,
+    task_of,
+    update_diagnostics,
+)
+from benchmarks.storage import atomic_write_text
+from benchmarks.tables import (
+    AGREEMENT_RATIO,
+    PAPER_NAMES,
+    PAPER_TABLE1,
+    _best3,
+    _num,
+    _seed_list,
+    _steps,
+    _steps_cell,
+    cpu_legend,
+    fmt_k,
+    md_table,
+)
 
 DEFINITIONS = """\
 Only finished runs (`done.json` present) enter the statistics; unfinished ones are listed with their progress,
@@ -76,407 +86,6 @@ and anything not run says so. Definitions used throughout:
   five-evaluation average reaches it.
 - **Reference rows** of a grid with a shorter budget than the referenced runs are cut to the grid's budget.
 """
-
-
-def task_of(env_id: str) -> str:
-    return env_id.split("-v")[0]
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Loading
-
-
-@dataclasses.dataclass
-class Run:
-    path: Path
-    spec: dict[str, Any]
-    status: str  # done | partial | new
-    timesteps: int
-    done: dict[str, Any] | None
-    evals: pd.DataFrame
-    episodes: pd.DataFrame
-    updates: pd.DataFrame
-    meta: dict[str, Any] = dataclasses.field(default_factory=dict)  # meta.json: versions and CPU of each attempt
-
-    @property
-    def key(self) -> tuple[str, str, str]:
-        return self.spec["grid"], self.spec["env_id"], self.spec["variant"]
-
-
-def cut_to_budget(run: Run, budget: float | None) -> Run:
-    """The run as if it had stopped at ``budget`` steps (a reference beside a grid with a shorter budget): its
-    evaluations up to the first one at or past the budget (within half an evaluation interval), its episodes and
-    updates up to there. A run within the budget is returned as it is."""
-    if budget is None or float(run.spec["n_timesteps"]) <= float(budget):
-        return run
-    limit = float(budget) + float(run.spec.get("eval_freq", 0)) / 2
-    cut = {
-        name: frame[frame["timesteps"] <= limit] if "timesteps" in frame else frame
-        for name, frame in (("evals", run.evals), ("episodes", run.episodes), ("updates", run.updates))
-    }
-    return dataclasses.replace(run, spec={**run.spec, "n_timesteps": int(float(budget))}, **cut)
-
-
-def diverged_at(run: Run) -> int | None:
-    """Timestep at which the run diverged (the runner's ``done.json``), None if it did not."""
-    info = (run.done or {}).get("diverged")
-    return int(info["at_timesteps"]) if info else None
-
-
-def _read_csv(path: Path) -> pd.DataFrame:
-    if not path.exists() or path.stat().st_size == 0:
-        return pd.DataFrame({"timesteps": pd.Series(dtype=float)})
-    return pd.read_csv(path)
-
-
-def load_runs(results_root: Path) -> list[Run]:
-    runs = []
-    for spec_path in sorted(results_root.rglob("spec.json")):
-        run_dir = spec_path.parent
-        spec = read_json(spec_path)
-        # Only folders where the runner put them (<grid>/<env>/<variant>/seed_<k>): a run folder copied
-        # elsewhere (evidence kept beside a grid's notes) must not count as a second run of its spec.
-        expected = run_dir_of(spec.get("grid", ""), spec.get("env_id", ""), spec.get("variant", ""), spec.get("seed", -1))
-        if run_dir.relative_to(results_root).as_posix() != expected:
-            continue
-        status, steps = run_status(run_dir)
-        runs.append(
-            Run(
-                path=run_dir,
-                spec=spec,
-                status=status,
-                timesteps=steps,
-                done=read_json(run_dir / "done.json") if status in ("done", "corrupted") else None,
-                evals=_read_csv(run_dir / "evals.csv"),
-                episodes=_read_csv(run_dir / "episodes.csv"),
-                updates=_read_csv(run_dir / "updates.csv"),
-                meta=read_json(run_dir / "meta.json") if (run_dir / "meta.json").exists() else {},
-            )
-        )
-    return runs
-
-
-def load_grids(results_root: Path) -> dict[str, dict[str, Any]]:
-    """The grid definitions the runner copied next to their results (``<results>/<grid>/grid.yml``)."""
-    grids = {}
-    for path in sorted(results_root.glob("*/grid.yml")):
-        with open(path, encoding="utf-8") as f:
-            grid = yaml.safe_load(f)
-        source = path.with_name("grid_source.txt")
-        if source.exists():
-            grid["_source"] = source.read_text(encoding="utf-8").strip()
-        grids[str(grid["name"])] = grid
-    return grids
-
-
-def expected_runs(grid: dict[str, Any]) -> list[tuple[str, str, int]]:
-    """(env, variant, seed) of every run the grid defines."""
-    out: list[tuple[str, str, int]] = []
-    for variant, vdef in grid["variants"].items():
-        vdef = vdef or {}
-        for env_id in vdef.get("envs", grid["envs"]):
-            out.extend((env_id, variant, seed) for seed in parse_seeds(vdef.get("seeds", grid["seeds"])))
-    return out
-
-
-def grid_seeds(grid: dict[str, Any], env_id: str) -> set[int]:
-    """The seeds a grid defines on one env (any variant): what its reference rows are restricted to."""
-    return {seed for e, _, seed in expected_runs(grid) if e == env_id}
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Statistics
-
-
-def time_to_threshold(
-    timesteps: Sequence[float] | np.ndarray, values: Sequence[float] | np.ndarray, threshold: float
-) -> float | None:
-    """First timestep whose value is >= threshold, or None."""
-    for t, v in zip(timesteps, values, strict=True):
-        if v >= threshold:
-            return float(t)
-    return None
-
-
-def threshold_curve(run: Run, source: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(timesteps, value, wall_s) of the curve that thresholds are read from."""
-    if source == "eval":
-        df = run.evals
-        if "mean_return" not in df:
-            return np.array([]), np.array([]), np.array([])
-        return df["timesteps"].to_numpy(), df["mean_return"].to_numpy(), df["wall_s"].to_numpy()
-    df = run.episodes
-    if "return" not in df:
-        return np.array([]), np.array([]), np.array([])
-    smooth = df["return"].rolling(TRAIN_SMOOTHING_EPISODES, min_periods=TRAIN_SMOOTHING_EPISODES).mean()
-    return df["timesteps"].to_numpy(), smooth.fillna(-np.inf).to_numpy(), df["wall_s"].to_numpy()
-
-
-def run_time_to_threshold(run: Run, source: str) -> tuple[float | None, float | None]:
-    """(timesteps, training wall-clock seconds) at which the run first reaches its task's threshold."""
-    threshold = THRESHOLDS.get(task_of(run.spec["env_id"]))
-    if threshold is None:
-        return None, None
-    ts, values, wall = threshold_curve(run, source)
-    hit = time_to_threshold(ts, values, threshold)
-    if hit is None:
-        return None, None
-    return hit, float(wall[np.flatnonzero(ts == hit)[0]])
-
-
-def summarize_times(times: Sequence[float | None]) -> dict[str, Any]:
-    """Median/IQR over all seeds (None = not reached, ranked after every reached time) and best-3 mean."""
-    n = len(times)
-    reached = sorted(t for t in times if t is not None)
-    out: dict[str, Any] = {"n": n, "n_reached": len(reached)}
-    if n == 0:
-        return out
-    never = math.inf
-    ranked = np.array(reached + [never] * (n - len(reached)), dtype=float)
-    # Linear interpolation between order statistics, "/" once the upper one is a run that never got there.
-    for name, q in (("q25", 25), ("median", 50), ("q75", 75)):
-        upper = np.percentile(ranked, q, method="higher")
-        out[name] = None if math.isinf(upper) else float(np.percentile(np.minimum(ranked, 1e300), q))
-    out["best3"] = float(np.mean(reached[:3])) if len(reached) >= 3 else None
-    return out
-
-
-def fmt_k(steps: float | None) -> str:
-    return "/" if steps is None else f"{steps / 1000:.0f}"
-
-
-def _steps(steps: float | None) -> str:
-    return "not reached" if steps is None else f"{steps / 1000:.0f}k"
-
-
-def _best3(summary: dict[str, Any]) -> str:
-    """The paper's statistic for one side of a comparison; undefined (not "not reached") under 3 seeds."""
-    if summary["n"] < 3:
-        return "undefined (fewer than 3 seeds)"
-    return _steps(summary["best3"])
-
-
-@contextlib.contextmanager
-def _bootstrap_rng(seed: int) -> Iterator[None]:
-    """Make an rliable bootstrap repeatable. rliable 1.2's StratifiedBootstrap draws its resampling indices
-    from numpy's *global* RNG (np.random.choice in _get_indices), whatever random_state says, so the global
-    RNG is seeded for the call and restored after: a rebuilt report repeats its numbers and figures."""
-    global_state = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        with warnings.catch_warnings():  # arch (under rliable) deprecates RandomState, which rliable passes on
-            warnings.simplefilter("ignore", FutureWarning)
-            yield
-    finally:
-        np.random.set_state(global_state)
-
-
-def iqm_with_ci(scores: dict[str, np.ndarray], reps: int, seed: int = 0) -> dict[str, tuple[float, float, float]]:
-    """IQM and 95% stratified-bootstrap CI per method; ``scores[m]`` has shape (runs, tasks)."""
-    from rliable import library as rly
-    from rliable import metrics
-
-    out = {}
-    for method, values in scores.items():
-        if values.shape[0] < 1:
-            continue
-        # Once per method: the same runs get the same CI in every table they appear in.
-        with _bootstrap_rng(seed):
-            point, interval = rly.get_interval_estimates(
-                {method: values},
-                lambda x: np.array([metrics.aggregate_iqm(x)]),
-                reps=reps,
-                random_state=np.random.RandomState(seed),
-            )
-        out[method] = (float(point[method][0]), float(interval[method][0][0]), float(interval[method][1][0]))
-    return out
-
-
-def final_return(run: Run) -> float | None:
-    if "mean_return" not in run.evals or run.evals.empty:
-        return None
-    return float(run.evals["mean_return"].iloc[-1])
-
-
-def mean_eval_return(run: Run) -> float | None:
-    """Mean of a run's evaluation returns (equally spaced in steps): the area under its learning curve
-    divided by the budget, a less noisy measure of sample efficiency than the final return alone."""
-    if "mean_return" not in run.evals or run.evals.empty:
-        return None
-    return float(run.evals["mean_return"].mean())
-
-
-CPU_NOT_RECORDED = "not recorded (attempts from before the runner recorded the CPU)"
-
-
-def run_cpus(run: Run) -> list[str]:
-    """The CPU of each attempt that the run's steps come from (``meta.json``): the model name with torch's
-    SIMD level, or ``CPU_NOT_RECORDED`` for attempts from before the runner recorded it. An attempt that
-    started from step 0 (its checkpoint was lost) discards the attempts before it, so they are left out."""
-    attempts = list(run.meta.get("attempts", []))
-    restarts = [i for i, a in enumerate(attempts) if a.get("from_timesteps") == 0]
-    labels = []
-    for attempt in attempts[restarts[-1] if restarts else 0 :] or [{}]:
-        versions = attempt.get("versions", {})
-        cpu, simd = versions.get("cpu"), versions.get("torch_cpu_capability")
-        labels.append(CPU_NOT_RECORDED if not cpu else f"{cpu} ({simd})" if simd else str(cpu))
-    return labels
-
-
-def cpu_legend(labels: Sequence[str], letter: dict[str, str], per_run: Sequence[Sequence[str]]) -> str:
-    """The line under the wall-clock table that names the CPUs its cells refer to."""
-    if not labels:
-        return "No finished runs."
-    if labels == [CPU_NOT_RECORDED]:
-        return "The CPU of these runs is not recorded in `meta.json` (they ran before the runner recorded it)."
-    if len(labels) == 1:
-        return f"All runs on one CPU: {labels[0]} (`meta.json`)."
-    runs = {c: sum(c in cs for cs in per_run) for c in labels}
-    counted = "; ".join(f"{letter[c]} = {c} ({runs[c]} run{'' if runs[c] == 1 else 's'})" for c in labels)
-    return (
-        f"CPUs of the runs' attempts (`meta.json`): {counted}. Steps/s and minutes compare only between cells on the same CPU."
-    )
-
-
-# Fractions of the budget that bound the "early" and "late" phases of the per-update diagnostics.
-EARLY_PHASE, LATE_PHASE = 0.2, 0.8
-
-
-def update_diagnostics(run: Run) -> dict[str, float | None]:
-    """Per-update diagnostics of one run by phase, from its ``updates.csv``: the median KL(pi_old || pi_new)
-    over updates before ``EARLY_PHASE`` (20%) of the budget (``kl_early``) and from ``LATE_PHASE`` (80%) on
-    (``kl_late``); in the late phase, the share of updates whose ESS of the behaviour weights is under 0.5
-    (``ess_low_late``) and the largest single weight (``weight_max_late``); the policy std of the last update
-    (``final_std``). None where the run has no such column or no update in that phase (PPO has no weights;
-    a diverged run may stop early)."""
-    df, budget = run.updates, float(run.spec["n_timesteps"])
-    early = df[df["timesteps"] < EARLY_PHASE * budget]
-    late = df[df["timesteps"] >= LATE_PHASE * budget]
-
-    def stat(frame: pd.DataFrame, col: str, fn: Callable[[pd.Series], float]) -> float | None:
-        values = frame[col].dropna() if col in frame else pd.Series(dtype=float)
-        return None if values.empty else float(fn(values))
-
-    return {
-        "kl_early": stat(early, "kl_pi_old_pi_new", pd.Series.median),
-        "kl_late": stat(late, "kl_pi_old_pi_new", pd.Series.median),
-        "ess_low_late": stat(late, "ess", lambda e: (e < 0.5).mean()),
-        "weight_max_late": stat(late, "weight_max", pd.Series.max),
-        "final_std": stat(df.tail(1), "std", lambda s: s.iloc[-1]),
-    }
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Figures
-
-
-def _curve_matrix(runs: Sequence[Run], x_col: str, y_col: str, frame: Callable[[Run], pd.DataFrame], smooth: int = 1):
-    """Per-seed curves interpolated on a common x grid (up to the shortest run); None if nothing to plot."""
-    curves = []
-    for run in runs:
-        df = frame(run)
-        if y_col not in df or df[y_col].dropna().empty:
-            continue
-        df = df[[x_col, y_col]].dropna()
-        y = df[y_col].rolling(smooth, min_periods=1).mean() if smooth > 1 else df[y_col]
-        curves.append((df[x_col].to_numpy(dtype=float), y.to_numpy(dtype=float)))
-    if not curves:
-        return None
-    x_max = min(c[0][-1] for c in curves)
-    grid = np.unique(np.concatenate([c[0][c[0] <= x_max] for c in curves]))
-    if len(grid) > 200:
-        grid = np.linspace(grid[0], grid[-1], 200)
-    return grid, np.stack([np.interp(grid, x, y) for x, y in curves])
-
-
-def _mean_ci(matrix: np.ndarray, reps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    from rliable import library as rly
-
-    if matrix.shape[0] < 2:
-        mean = matrix.mean(axis=0)
-        return mean, mean, mean
-    with _bootstrap_rng(0):
-        point, interval = rly.get_interval_estimates(
-            {"m": matrix}, lambda x: np.mean(x, axis=0), reps=reps, random_state=np.random.RandomState(0)
-        )
-    return point["m"], interval["m"][0], interval["m"][1]
-
-
-def variant_colours(variants: Sequence[str], palette: Sequence[str]) -> dict[str, str]:
-    """One colour per variant, in order of first appearance, the same in every panel of a figure (a task
-    where a variant has not run would otherwise shift the colours of the rest)."""
-    order = list(dict.fromkeys(variants))
-    return {variant: palette[i % len(palette)] for i, variant in enumerate(order)}
-
-
-def plot_panels(
-    runs_by_env: dict[str, dict[str, list[Run]]],
-    y_col: str,
-    frame: Callable[[Run], pd.DataFrame],
-    ylabel: str,
-    path: Path,
-    reps: int,
-    logy: bool = False,
-    smooth: int = 1,
-    thresholds: bool = False,
-) -> bool:
-    """One panel per env, one line (mean and 95% CI band) per variant. False if there was nothing to plot."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter
-
-    panels = []
-    for env_id, by_variant in runs_by_env.items():
-        lines = {}
-        for variant, runs in by_variant.items():
-            data = _curve_matrix(runs, "timesteps", y_col, frame, smooth)
-            if data is not None:
-                lines[variant] = data
-        if lines:
-            panels.append((env_id, lines))
-    if not panels:
-        return False
-    cols = min(3, len(panels))
-    rows = math.ceil(len(panels) / cols)
-    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    colours = variant_colours([variant for _, lines in panels for variant in lines], palette)
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.6 * rows), squeeze=False)
-    for ax, (env_id, lines) in zip(axes.flat, panels, strict=False):
-        for variant, (grid, matrix) in lines.items():
-            mean, lo, hi = _mean_ci(matrix, reps)
-            ax.plot(grid, mean, label=f"{variant} (n={matrix.shape[0]})", color=colours[variant])
-            ax.fill_between(grid, lo, hi, alpha=0.2, color=colours[variant])
-        threshold = THRESHOLDS.get(task_of(env_id))
-        if thresholds and threshold is not None:
-            ax.axhline(threshold, color="grey", linestyle=":", linewidth=1)
-        ax.set_title(env_id)
-        ax.set_xlabel("environment steps")
-        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k"))
-        ax.set_ylabel(ylabel)
-        if logy:
-            ax.set_yscale("log")
-        ax.legend(fontsize=7)
-    for ax in list(axes.flat)[len(panels) :]:
-        ax.axis("off")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return True
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Markdown
-
-
-def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 class ReportBuilder:
@@ -946,24 +555,6 @@ class ReportBuilder:
                 else:
                     lines += [f"`{grid}_{name}`: no data yet (not run).", ""]
         return lines
-
-
-def _steps_cell(run: Run) -> str:
-    if not run.done:
-        return ""
-    at = diverged_at(run)
-    return f"{run.done['num_timesteps']}" if at is None else f"{at} (diverged)"
-
-
-def _num(value: float | None, fmt: str) -> str:
-    return "" if value is None else format(value, fmt)
-
-
-def _seed_list(seeds: Sequence[int]) -> str:
-    seeds = sorted(set(seeds))
-    if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
-        return f"{seeds[0]}-{seeds[-1]}"
-    return ",".join(map(str, seeds)) or "none"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,7 +21,7 @@ import torch as th
 import yaml
 from stable_baselines3 import PPO
 
-from benchmarks import cli, envs, grid_spec, provenance, report, storage, training
+from benchmarks import cli, envs, figures, grid_spec, provenance, report, run_data, stats, storage, tables, training
 from sb3_offppo import OffPolicyPPO
 
 REPO = Path(__file__).resolve().parent.parent
@@ -562,20 +562,20 @@ def test_ray_backend_gives_the_same_layout(tmp_path: Path) -> None:
 
 def test_threshold_statistics_on_known_curves() -> None:
     ts = [0, 100, 200, 300]
-    assert report.time_to_threshold(ts, [0, 2999, 3000, 10], 3000) == 200
-    assert report.time_to_threshold(ts, [0, 1, 2, 3], 3000) is None
-    s = report.summarize_times([400.0, 100.0, None, 300.0, 200.0])
+    assert stats.time_to_threshold(ts, [0, 2999, 3000, 10], 3000) == 200
+    assert stats.time_to_threshold(ts, [0, 1, 2, 3], 3000) is None
+    s = stats.summarize_times([400.0, 100.0, None, 300.0, 200.0])
     assert s["n"] == 5 and s["n_reached"] == 4
     assert s["median"] == 300 and s["q25"] == 200 and s["q75"] == 400
     assert s["best3"] == pytest.approx(200)
-    worst = report.summarize_times([None, None, 100.0])
+    worst = stats.summarize_times([None, None, 100.0])
     assert worst["median"] is None and worst["q25"] is None and worst["best3"] is None
-    half = report.summarize_times([100.0, None])
+    half = stats.summarize_times([100.0, None])
     assert half["q25"] is None and half["median"] is None and half["n_reached"] == 1
     # The claim line's paper-style statistic: "not reached" with 3 or more seeds, undefined under 3.
-    assert report._best3(worst) == "not reached"
-    assert report._best3(report.summarize_times([300e3, None, 100e3, 200e3])) == "200k"
-    assert report._best3(half) == "undefined (fewer than 3 seeds)"
+    assert tables._best3(worst) == "not reached"
+    assert tables._best3(stats.summarize_times([300e3, None, 100e3, 200e3])) == "200k"
+    assert tables._best3(half) == "undefined (fewer than 3 seeds)"
 
 
 def test_update_diagnostics_by_phase_on_known_updates() -> None:
@@ -592,24 +592,24 @@ def test_update_diagnostics_by_phase_on_known_updates() -> None:
         }
     )
     empty = pd.DataFrame({"timesteps": pd.Series(dtype=float)})
-    run_of = lambda u: report.Run(Path("x"), {"n_timesteps": 1000}, "done", 1000, {}, empty, empty, u)  # noqa: E731
-    d = report.update_diagnostics(run_of(updates))
+    run_of = lambda u: run_data.Run(Path("x"), {"n_timesteps": 1000}, "done", 1000, {}, empty, empty, u)  # noqa: E731
+    d = stats.update_diagnostics(run_of(updates))
     assert d["kl_early"] == pytest.approx(0.02) and d["kl_late"] == pytest.approx(0.3)
     assert d["ess_low_late"] == pytest.approx(0.5) and d["weight_max_late"] == 7.0
     assert d["final_std"] == pytest.approx(0.1)
     # PPO's updates.csv has no behaviour weights: those cells stay empty, the KL is still read.
-    d = report.update_diagnostics(run_of(updates[["timesteps", "kl_pi_old_pi_new"]]))
+    d = stats.update_diagnostics(run_of(updates[["timesteps", "kl_pi_old_pi_new"]]))
     assert d["ess_low_late"] is None and d["weight_max_late"] is None and d["final_std"] is None
     assert d["kl_late"] == pytest.approx(0.3)
     # A run that stopped before the late phase (diverged) has no late values.
-    assert report.update_diagnostics(run_of(updates.iloc[:5]))["kl_late"] is None
+    assert stats.update_diagnostics(run_of(updates.iloc[:5]))["kl_late"] is None
 
 
 def test_a_variant_keeps_its_colour_in_every_panel(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Task 1 lacks variant "a" (not run there yet): its "b" must still be drawn in "b"'s colour of task 2.
     import matplotlib.axes
 
-    assert report.variant_colours(["a", "b", "a", "c"], ["red", "blue"]) == {"a": "red", "b": "blue", "c": "red"}
+    assert figures.variant_colours(["a", "b", "a", "c"], ["red", "blue"]) == {"a": "red", "b": "blue", "c": "red"}
     drawn: list[tuple[str, str]] = []
     plot = matplotlib.axes.Axes.plot
 
@@ -620,9 +620,9 @@ def test_a_variant_keeps_its_colour_in_every_panel(tmp_path: Path, monkeypatch: 
     monkeypatch.setattr(matplotlib.axes.Axes, "plot", recording_plot)
     empty = pd.DataFrame({"timesteps": pd.Series(dtype=float)})
     evals = pd.DataFrame({"timesteps": [0, 100, 200], "mean_return": [0.0, 1.0, 2.0]})
-    run = report.Run(Path("x"), {"n_timesteps": 200}, "done", 200, {}, evals, empty, empty)
+    run = run_data.Run(Path("x"), {"n_timesteps": 200}, "done", 200, {}, evals, empty, empty)
     runs = {"Task1-v0": {"b": [run, run]}, "Task2-v0": {"a": [run, run], "b": [run, run]}}
-    assert report.plot_panels(runs, "mean_return", lambda r: r.evals, "return", tmp_path / "f.png", reps=20)
+    assert figures.plot_panels(runs, "mean_return", lambda r: r.evals, "return", tmp_path / "f.png", reps=20)
     colours = {}
     for variant, colour in drawn:
         assert colours.setdefault(variant, colour) == colour, f"{variant} drawn in two colours"
@@ -766,7 +766,7 @@ def test_wall_clock_cells_name_the_cpus_their_runs_used(tmp_path: Path) -> None:
     assert "| c | 500 steps/s, 7 min, CPU ? |" in text
     assert (
         "CPUs of the runs' attempts (`meta.json`): A = CPU X (AVX2) (3 runs); B = CPU Y (AVX2) (2 runs); "
-        f"? = {report.CPU_NOT_RECORDED} (2 runs). Steps/s and minutes compare only between cells on the same CPU."
+        f"? = {run_data.CPU_NOT_RECORDED} (2 runs). Steps/s and minutes compare only between cells on the same CPU."
     ) in text
     assert "CPU Z" not in text
     # One CPU: no letters in the cells, one line that names it.
@@ -845,10 +845,10 @@ def test_curve_ci_band_does_not_depend_on_numpys_global_rng() -> None:
     them leaves the caller's global RNG where it was."""
     matrix = np.random.default_rng(1).normal(0.0, 1.0, size=(5, 20))
     np.random.seed(7)
-    first = report._mean_ci(matrix, reps=200)
+    first = stats._mean_ci(matrix, reps=200)
     after_first = np.random.random()
     np.random.seed(123)
-    second = report._mean_ci(matrix, reps=200)
+    second = stats._mean_ci(matrix, reps=200)
     for a, b in zip(first, second, strict=True):
         np.testing.assert_array_equal(a, b)
     np.random.seed(7)
@@ -861,9 +861,9 @@ def test_curve_ci_band_does_not_depend_on_numpys_global_rng() -> None:
 def test_iqm_ci_of_the_same_runs_does_not_depend_on_the_other_methods() -> None:
     rng = np.random.default_rng(0)
     a, b, c = (rng.normal(loc, 100.0, size=(5, 1)) for loc in (1000.0, 1500.0, 2000.0))
-    alone = report.iqm_with_ci({"a": a}, reps=500)["a"]
+    alone = stats.iqm_with_ci({"a": a}, reps=500)["a"]
     np.random.seed(123)  # rliable resamples with numpy's global RNG: its state must not matter either
-    assert report.iqm_with_ci({"b": b, "a": a, "c": c}, reps=500)["a"] == alone
-    assert report.iqm_with_ci({"a": a}, reps=500)["a"] == alone
+    assert stats.iqm_with_ci({"b": b, "a": a, "c": c}, reps=500)["a"] == alone
+    assert stats.iqm_with_ci({"a": a}, reps=500)["a"] == alone
     lo, hi = alone[1], alone[2]
     assert lo < alone[0] < hi  # and it is an interval around the point estimate
