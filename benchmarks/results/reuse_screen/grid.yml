@@ -42,10 +42,16 @@ eval_freq: 10000
 n_eval_episodes: 5
 checkpoint_freq: 50000
 variants:
+  # lr_target, lr_adaptation_factor, lr_bounds, log_std_change_limit and min_rollout_ess were added to the pins
+  # after the first runs had started (2026-12-17): the spec.json of those runs lacks them; they ran with these same
+  # values (the defaults; the last two did not exist yet, and null is "off").
   offppo_geppo_tv:
     algo: offppo
-    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv}
+    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], log_std_change_limit: null, min_rollout_ess: null}
   ppo_matched:
     algo: ppo_adaptive
     hyperparams: ppo
     overrides: {lr_adaptation: tv}
+# The report's sample-efficiency ratio against main.yml's PPO at 1M steps (issue 27): a variant that reaches
+# main/ppo's 1M return within this grid's 300k steps has a ratio of at least 3.3.
+efficiency_target: main/ppo
