@@ -275,7 +275,6 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
         self._init_log_std_bound(log_std_change_limit)
         self.min_rollout_ess = min_rollout_ess
-        self._stale_stats: dict[str, float] = {}
         self.buffer_size = buffer_size
         self.sampling = sampling
         self.segment_length = segment_length
@@ -472,7 +471,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.
-        return [*super()._excluded_save_params(), "last_update_stats", "_stale_stats", *self._log_std_bound_excluded()]
+        return [*super()._excluded_save_params(), "last_update_stats", *self._log_std_bound_excluded()]
 
     # ------------------------------------------------------------------ collection
     def collect_rollouts(
@@ -669,13 +668,15 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             # make w != 1 on the newest data and move BatchNorm's statistics over the whole replay.
             self.policy.set_training_mode(False)
             batch = self._recompute_targets(data)
-            batch = self._leave_out_stale_rollouts(batch)
+            batch, extra_stats = self._leave_out_stale_rollouts(batch)
             # Switch to train mode (this affects batch norm / dropout)
             self.policy.set_training_mode(True)
             # N epochs of minibatches of M on Eq. (12) and the value regression.
             self._begin_log_std_bound()
             losses, loss = self._gradient_steps(batch, clip_range, clip_range_vf)
             log_std_change = self._end_log_std_bound()
+            if log_std_change is not None:
+                extra_stats["log_std_change"] = log_std_change
         except ValueError as error:
             # NaN parameters surface mid-update as torch's "invalid values" of a distribution.
             if self._parameters_finite():
@@ -684,11 +685,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # One host sync per update (not per minibatch): stop at the update that diverged.
         if not self._parameters_finite():
             raise self._diverged_error()
-        self._log_update(batch, losses, loss, clip_range, clip_range_vf)
+        self._log_update(batch, losses, loss, clip_range, clip_range_vf, extra_stats)
         stats = self.last_update_stats
-        if log_std_change is not None:
-            stats["log_std_change"] = log_std_change
-            self.logger.record("train/log_std_change", log_std_change)
         self._adapt_step_size(stats["kl_pi_old_pi_new"], stats["tv"], clip_range)
 
     def _parameters_finite(self) -> bool:
@@ -757,28 +755,28 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             ages=data.ages,
         )
 
-    def _leave_out_stale_rollouts(self, batch: UpdateBatch) -> UpdateBatch:
-        """``min_rollout_ess``: drop the samples of every stored rollout whose ESS of ``w`` is below the level.
+    def _leave_out_stale_rollouts(self, batch: UpdateBatch) -> tuple[UpdateBatch, dict[str, float]]:
+        """``min_rollout_ess``: drop the samples of every stored rollout whose ESS of ``w`` is below the level;
+        return the batch and its ``stale_fraction`` and ``min_rollout_ess`` (nothing when the level is off).
 
         V-trace has already run on the whole segments (its targets stay those of the full data); only the
         gradient steps and the diagnostics see fewer samples. The ESS is that of the untruncated ``w``."""
-        self._stale_stats = {}
         if self.min_rollout_ess is None:
-            return batch
+            return batch, {}
         ages = batch.ages.reshape(-1).long()
         n_ages = int(ages.max()) + 1
         with th.no_grad():
             ess = effective_sample_size_by_group(th.exp(batch.log_rhos.reshape(-1)), ages, n_ages)
             keep = ess[ages] >= self.min_rollout_ess
             keep |= ages == 0  # the newest rollout is on-policy: never stale
-        self._stale_stats = {"stale_fraction": float(1 - keep.float().mean()), "min_rollout_ess": float(ess.min())}
+        stats = {"stale_fraction": float(1 - keep.float().mean()), "min_rollout_ess": float(ess.min())}
         if bool(keep.all()):
-            return batch
+            return batch, stats
         index = th.nonzero(keep).flatten()
         observations = self._index_obs(batch.observations, index)
         with th.no_grad():
             old_distribution = self.policy.get_distribution(observations).distribution
-        return UpdateBatch(
+        kept = UpdateBatch(
             observations=observations,
             actions=batch.actions[index],
             old_log_prob=batch.old_log_prob[index],
@@ -790,6 +788,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             log_rhos=batch.log_rhos.reshape(-1)[index],
             ages=batch.ages.reshape(-1)[index],
         )
+        return kept, stats
 
     def _gradient_steps(
         self, batch: UpdateBatch, clip_range: float, clip_range_vf: float | None
@@ -878,8 +877,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         loss: th.Tensor,
         clip_range: float,
         clip_range_vf: float | None,
+        extra_stats: dict[str, float],
     ) -> None:
-        """Log PPO's ``train/*`` keys with PPO's meaning, plus how off-policy the update was."""
+        """Log PPO's ``train/*`` keys with PPO's meaning, plus how off-policy the update was and ``extra_stats``
+        (the optional mechanisms' own keys: ``stale_fraction``, ``min_rollout_ess``, ``log_std_change``)."""
         # pi_new as it will act, in the mode pi_old was computed in.
         self.policy.set_training_mode(False)
         with th.no_grad():
@@ -906,7 +907,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 "rho_clip_fraction": (batch.log_rhos > np.log(self.rho_bar)).float().mean(),
             }
         stats = {key: float(value) for key, value in stats_tensors.items()}
-        stats.update(self._stale_stats)
+        stats.update(extra_stats)
         stats["explained_variance"] = float(explained_variance(batch.old_values.cpu().numpy(), batch.returns.cpu().numpy()))
         stats["n_samples"] = float(batch.returns.shape[0])
         self.last_update_stats = stats
