@@ -20,6 +20,15 @@ from sb3_offppo.std_bound import LogStdBoundMixin
 from sb3_offppo.step_size import AdaptiveStepSizeMixin
 
 
+def rollout_states(buffer: Any, device: th.device | str = "cpu") -> Any:
+    """The states of an SB3 ``RolloutBuffer`` (before ``get``), ``[n_steps, n_envs, *shape] -> [n_steps * n_envs,
+    *shape]`` tensors (a dict of them for Dict observations); the benchmark callback's KL measurement reads them too."""
+    obs: Any = buffer.observations
+    if isinstance(obs, dict):
+        return {k: th.as_tensor(v.reshape(-1, *v.shape[2:]), device=device) for k, v in obs.items()}
+    return th.as_tensor(obs.reshape(-1, *obs.shape[2:]), device=device)
+
+
 class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
     """SB3 PPO plus ``lr_adaptation``, ``lr_target``, ``lr_adaptation_factor``, ``lr_bounds`` and
     ``log_std_change_limit``, with the meaning they have in :class:`sb3_offppo.OffPolicyPPO`. Every other argument
@@ -58,11 +67,7 @@ class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
         """States, actions and ``log pi_old`` of the rollout, flattened, read without ``RolloutBuffer.get``
         (which would draw a permutation from numpy's global RNG and change PPO's minibatches)."""
         buffer = self.rollout_buffer
-        obs: Any = buffer.observations
-        if isinstance(obs, dict):
-            states: Any = {k: th.as_tensor(v.reshape(-1, *v.shape[2:]), device=self.device) for k, v in obs.items()}
-        else:
-            states = th.as_tensor(obs.reshape(-1, *obs.shape[2:]), device=self.device)
+        states = rollout_states(buffer, self.device)
         actions = th.as_tensor(buffer.actions.reshape(-1, buffer.actions.shape[-1]), device=self.device)
         if isinstance(self.action_space, spaces.Discrete):
             actions = actions.long().flatten()

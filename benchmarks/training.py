@@ -172,12 +172,10 @@ def _make_callback_class() -> type[Any]:
             if self.track_kl and self.spec.diag_freq == 0:
                 import torch as th
 
+                from benchmarks.matched_ppo import rollout_states
+
                 model: Any = self.model  # an on-policy algorithm with a RolloutBuffer (track_kl)
-                obs = model.rollout_buffer.observations
-                if isinstance(obs, dict):
-                    states: Any = {k: th.as_tensor(v.reshape(-1, *v.shape[2:])) for k, v in obs.items()}
-                else:
-                    states = th.as_tensor(obs.reshape(-1, *obs.shape[2:]))
+                states = rollout_states(model.rollout_buffer)
                 self.kl_states = states
                 with th.no_grad():
                     self.kl_old_dist = model.policy.get_distribution(self._to_device(states)).distribution
