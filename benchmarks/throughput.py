@@ -13,8 +13,13 @@ all of them to ``THROUGHPUT.md``):
   4-rollout replay, once with ``sampling='uniform'`` (K samples per update, the default: PPO's
   gradient work, so the ratio is the overhead) and once with ``sampling='all'`` (up to 4K samples
   per update). Each measurement times whole ``learn``
-  iterations (collection and update) after one warm-up iteration.
-- ``breakdown``: where one iteration's time goes, by timing wrappers around the pieces.
+  iterations (collection and update) after a warm-up that fills the replay (one iteration for PPO).
+- ``reuse``: the same interleaved steps/s, of the configurations the grid runner trains: reuse_confirm.yml's
+  ``offppo_reuse`` (more gradient work per environment step) against main.yml's ``ppo``.
+- ``limit``: what the hardware allows an on-policy learner here: env stepping alone (a fixed action, no
+  learner) and OffPolicyPPO's collection loop with a zero-cost policy (replay and bookkeeping, no network).
+- ``breakdown``: where one iteration's time goes, by timing wrappers around the pieces, with acting per
+  step and one gradient step per minibatch.
 - ``replay_scaling``: time of one update as the replay grows, for the same data per update,
   and the replay's memory per stored step.
 - ``envs``: OffPolicyPPO steps/s with 1, 2 and 4 envs, DummyVecEnv and SubprocVecEnv.
@@ -23,6 +28,7 @@ Timings are wall-clock on whatever machine runs this: compare numbers only withi
 """
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -45,6 +51,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_offppo
 import sb3_offppo.offppo as offppo_module
+from benchmarks.envs import algo_class, make_env, preprocess_hyperparams
+from benchmarks.grid_spec import load_grid
 from sb3_offppo import OffPolicyPPO
 
 RESULTS = Path(__file__).resolve().parent / "results" / "throughput"
@@ -79,42 +87,147 @@ def make_model(
     return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings], **algo_kwargs)
 
 
+GRIDS = Path(__file__).resolve().parent / "grids"
+# (grid file, variant) of each configuration the reuse section compares, built as the grid runner builds it.
+GRID_CONFIGS = {"offppo_reuse": ("reuse_confirm.yml", "offppo_reuse"), "ppo": ("main.yml", "ppo")}
+
+
+def make_grid_model(name: str, env_id: str, seed: int) -> OnPolicyAlgorithm:
+    """The model the grid runner would train for ``GRID_CONFIGS[name]`` on ``env_id`` (benchmarks/training.py)."""
+    grid_file, variant = GRID_CONFIGS[name]
+    _, specs = load_grid(GRIDS / grid_file, variants=[variant], envs=[env_id])
+    spec = dataclasses.replace(specs[0], seed=seed)
+    hyperparams, settings = preprocess_hyperparams(spec)
+    env = make_env(spec, settings, seed=seed)
+    return algo_class(spec.algo)(env=env, seed=seed, device="cpu", verbose=0, **hyperparams)
+
+
 def steps_per_second(model: OnPolicyAlgorithm, iterations: int) -> float:
-    """Warm up one iteration, then time ``iterations`` learn iterations (collection + update)."""
+    """Warm up until an OffPolicyPPO replay is full (one iteration for PPO), then time ``iterations`` learn
+    iterations (collection + update): the steady state, where ``sampling='all'`` updates on the whole replay."""
     rollout = model.n_steps * model.n_envs
-    model.learn(rollout)
+    warm_up = model.replay_buffer.capacity // model.n_steps if isinstance(model, OffPolicyPPO) else 1
+    model.learn(max(warm_up, 1) * rollout)
     start = time.perf_counter()
     model.learn(iterations * rollout, reset_num_timesteps=False)
     return iterations * rollout / (time.perf_counter() - start)
+
+
+def interleaved(
+    make: Callable[[str, int], OnPolicyAlgorithm], names: list[str], reps: int, iterations: int, label: str
+) -> dict[str, list[float]]:
+    """Steps/s of each named model per repetition, interleaved in one process (each goes first in turn) so all see
+    the same machine load; repetition ``rep`` uses seed ``rep``."""
+    samples: dict[str, list[float]] = {name: [] for name in names}
+    for rep in range(reps):
+        for name in names[rep % len(names) :] + names[: rep % len(names)]:
+            model = make(name, rep)
+            samples[name].append(steps_per_second(model, iterations))
+            model.env.close()  # type: ignore[union-attr]
+        print(f"{label} rep {rep}: " + ", ".join(f"{name} {values[-1]:.0f}" for name, values in samples.items()))
+    return samples
+
+
+def ratios(samples: dict[str, list[float]], name: str, baseline: str) -> dict[str, Any]:
+    """The median ratio of ``name`` over ``baseline`` and the ratio of each repetition."""
+    medians = {key: statistics.median(values) for key, values in samples.items()}
+    return {
+        "samples_steps_per_s": samples,
+        "median_steps_per_s": medians,
+        f"ratio_{name}_over_{baseline}": medians[name] / medians[baseline],
+        "ratio_per_rep": [a / b for a, b in zip(samples[name], samples[baseline], strict=True)],
+    }
 
 
 def section_ratio(envs: list[str], reps: int, iterations: int) -> dict[str, Any]:
     results: dict[str, Any] = {}
     for env_id in envs:
         for settings in SETTINGS:
-            samples: dict[str, list[float]] = {algo: [] for algo in ALGOS}
-            for rep in range(reps):
-                names = list(ALGOS)
-                order = names[rep % len(names) :] + names[: rep % len(names)]  # each goes first in turn
-                for algo in order:
-                    model = make_model(algo, env_id, settings, seed=rep)
-                    samples[algo].append(steps_per_second(model, iterations))
-                    model.env.close()  # type: ignore[union-attr]
-                print(f"ratio {env_id} {settings} rep {rep}: " + ", ".join(f"{a} {s[-1]:.0f}" for a, s in samples.items()))
-            medians = {algo: statistics.median(values) for algo, values in samples.items()}
-            results[f"{env_id}/{settings}"] = {
-                "samples_steps_per_s": samples,
-                "median_steps_per_s": medians,
-                "ratio_offppo_over_ppo": medians["offppo"] / medians["ppo"],
-                "ratio_per_rep": [o / p for o, p in zip(samples["offppo"], samples["ppo"], strict=True)],
-                "ratio_offppo_all_over_ppo": medians["offppo_all"] / medians["ppo"],
-            }
+            samples = interleaved(
+                lambda algo, seed, e=env_id, s=settings: make_model(algo, e, s, seed=seed),  # type: ignore[misc]
+                list(ALGOS),
+                reps,
+                iterations,
+                f"ratio {env_id} {settings}",
+            )
+            row = ratios(samples, "offppo", "ppo")
+            row["ratio_offppo_all_over_ppo"] = row["median_steps_per_s"]["offppo_all"] / row["median_steps_per_s"]["ppo"]
+            results[f"{env_id}/{settings}"] = row
     return results
+
+
+def section_reuse(envs: list[str], reps: int, iterations: int) -> dict[str, Any]:
+    """Interleaved steps/s of the grid configurations (``GRID_CONFIGS``)."""
+    results: dict[str, Any] = {}
+    for env_id in envs:
+        samples = interleaved(
+            lambda name, seed, e=env_id: make_grid_model(name, e, seed=seed),  # type: ignore[misc]
+            list(GRID_CONFIGS),
+            reps,
+            iterations,
+            f"reuse {env_id}",
+        )
+        results[env_id] = ratios(samples, "offppo_reuse", "ppo")
+    return results
+
+
+class ZeroCostActor:
+    """Stands in for the fast policy route: the same action (zeros) and ``log mu`` every step, no network."""
+
+    def __init__(self, kernels: Any, n_envs: int, action_dim: int) -> None:
+        self.policy = kernels.policy
+        self._actions = np.zeros((n_envs, action_dim), dtype=np.float32)
+        self._log_probs = np.zeros(n_envs, dtype=np.float32)
+
+    def refresh(self) -> None:
+        pass
+
+    def usable(self) -> bool:
+        return True
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._actions, self._log_probs
+
+
+def section_limit(env_id: str, reps: int) -> dict[str, Any]:
+    """Steps/s of env stepping alone and of OffPolicyPPO's collection loop with a zero-cost policy (paper settings)."""
+    n_steps = SETTINGS["paper"]["n_steps"]
+    env_alone, zero_cost = [], []
+    for rep in range(reps):
+        env = make_vec_env(env_id, n_envs=1, seed=rep)
+        env.reset()
+        actions = np.zeros((1, *env.action_space.shape), dtype=np.float32)  # type: ignore[misc]
+        start = time.perf_counter()
+        for _ in range(n_steps):
+            env.step(actions)
+        env_alone.append(n_steps / (time.perf_counter() - start))
+        env.close()
+        model = make_model("offppo", env_id, "paper", seed=rep)
+        assert isinstance(model, OffPolicyPPO)
+        kernels = model._fast_policy()
+        assert kernels is not None, "the zero-cost stand-in replaces the fast route"
+        model._kernels = ZeroCostActor(kernels, model.n_envs, int(np.prod(model.action_space.shape)))  # type: ignore[assignment,arg-type]
+        model.train = lambda: None  # type: ignore[method-assign]
+        model.learn(n_steps)  # warm-up
+        start = time.perf_counter()
+        model.learn(3 * n_steps, reset_num_timesteps=False)
+        zero_cost.append(3 * n_steps / (time.perf_counter() - start))
+        model.env.close()  # type: ignore[union-attr]
+        print(f"limit {env_id} rep {rep}: env alone {env_alone[-1]:.0f}, zero-cost policy {zero_cost[-1]:.0f} steps/s")
+    return {
+        env_id: {
+            "env_alone_steps_per_s": env_alone,
+            "zero_cost_policy_steps_per_s": zero_cost,
+            "median_env_alone": statistics.median(env_alone),
+            "median_zero_cost_policy": statistics.median(zero_cost),
+        }
+    }
 
 
 BREAKDOWN_ORDER = (
     "env stepping",
-    "acting and collection loop (policy forward, numpy)",
+    "acting (policy forward, sampling, log-probability)",
+    "collection loop (numpy, callbacks)",
     "replay bookkeeping (add)",
     "rollout buffer add",
     "GAE",
@@ -159,14 +272,21 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
         model.collect_rollouts = watch.wrap("collection total", model.collect_rollouts)  # type: ignore[method-assign]
         model.train = watch.wrap("update total", model.train)  # type: ignore[method-assign]
         original_vtrace = offppo_module.vtrace
+        acting = "acting (policy forward, sampling, log-probability)"
         if isinstance(model, OffPolicyPPO):
+            kernels = model._fast_policy()
+            if kernels is not None:
+                kernels.act = watch.wrap(acting, kernels.act)  # type: ignore[method-assign]
+            else:
+                model.policy.get_distribution = watch.wrap(acting, model.policy.get_distribution)  # type: ignore[method-assign]
             model.replay_buffer.add = watch.wrap("replay bookkeeping (add)", model.replay_buffer.add)  # type: ignore[method-assign]
             model._sample_update_data = watch.wrap("replay bookkeeping (sample)", model._sample_update_data)  # type: ignore[method-assign]
             model._recompute_targets = watch.wrap("no-grad recompute incl. V-trace", model._recompute_targets)  # type: ignore[method-assign]
-            offppo_module.vtrace = watch.wrap("V-trace", original_vtrace)  # type: ignore[assignment]
+            offppo_module.vtrace = watch.wrap("V-trace", original_vtrace)  # type: ignore[assignment,arg-type]
             model._gradient_steps = watch.wrap("gradient steps", model._gradient_steps)  # type: ignore[method-assign]
             model._log_update = watch.wrap("diagnostics (KL, ESS, quantiles)", model._log_update)  # type: ignore[method-assign]
         else:
+            model.policy.forward = watch.wrap(acting, model.policy.forward)  # type: ignore[method-assign]
             buffer = model.rollout_buffer
             buffer.add = watch.wrap("rollout buffer add", buffer.add)  # type: ignore[method-assign]
             buffer.compute_returns_and_advantage = watch.wrap(  # type: ignore[method-assign]
@@ -179,14 +299,20 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
         seconds = dict(watch.seconds)
         collection_other = seconds["collection total"] - seconds["env stepping"]
         collection_other -= seconds.get("replay bookkeeping (add)", 0.0) + seconds.get("rollout buffer add", 0.0)
-        collection_other -= seconds.get("GAE", 0.0)
-        seconds["acting and collection loop (policy forward, numpy)"] = collection_other
+        collection_other -= seconds.get("GAE", 0.0) + seconds[acting]
+        seconds["collection loop (numpy, callbacks)"] = collection_other
         if isinstance(model, OffPolicyPPO):
             seconds["no-grad recompute (forward passes)"] = seconds["no-grad recompute incl. V-trace"] - seconds["V-trace"]
             del seconds["no-grad recompute incl. V-trace"]
+        # Minibatches per iteration (K samples per update, as PPO).
+        minibatches = model.n_epochs * -(-model.n_steps // model.batch_size)  # type: ignore[attr-defined]
+        gradient = seconds.get("gradient steps", seconds["update total"] - seconds.get("GAE", 0.0))
         results[algo] = {
             "per_iteration_seconds": {key: value / iterations for key, value in seconds.items()},
             "steps_per_s": iterations * model.n_steps / total,
+            "acting_us_per_step": 1e6 * seconds[acting] / (iterations * model.n_steps),
+            # PPO's update is all gradient steps but for the buffer's get; an upper bound for it.
+            "gradient_step_ms": 1e3 * gradient / (iterations * minibatches),
         }
         print(f"breakdown {algo}: {results[algo]['steps_per_s']:.0f} steps/s")
     return results
@@ -261,9 +387,13 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def _per_rep(row: dict[str, Any]) -> str:
+    return ", ".join(f"{r:.2f}" for r in row["ratio_per_rep"])
+
+
 def render_markdown(results_dir: Path) -> str:
     lines = ["# Throughput: OffPolicyPPO against SB3 PPO", ""]
-    for name in ("ratio", "breakdown", "replay_scaling", "envs"):
+    for name in ("ratio", "reuse", "limit", "breakdown", "replay_scaling", "envs"):
         path = results_dir / f"{name}.json"
         if not path.exists():
             lines += [f"## {name}", "", "not run", ""]
@@ -289,10 +419,9 @@ def render_markdown(results_dir: Path) -> str:
             ]
             for key, row in data.items():
                 med = row["median_steps_per_s"]
-                per_rep = ", ".join(f"{r:.2f}" for r in row["ratio_per_rep"])
                 lines.append(
-                    f"| {key} | {med['ppo']:.0f} | {med['offppo']:.0f} | {row['ratio_offppo_over_ppo']:.2f} | {per_rep} "
-                    f"| {med['offppo_all']:.0f} | {row['ratio_offppo_all_over_ppo']:.2f} |"
+                    f"| {key} | {med['ppo']:.0f} | {med['offppo']:.0f} | {row['ratio_offppo_over_ppo']:.2f} | "
+                    f"{_per_rep(row)} | {med['offppo_all']:.0f} | {row['ratio_offppo_all_over_ppo']:.2f} |"
                 )
         elif name == "breakdown":
             lines += [
@@ -313,6 +442,40 @@ def render_markdown(results_dir: Path) -> str:
                 ]
                 lines.append(f"| {key} | {cells[0]} | {cells[1]} |")
             lines.append(f"| steps/s | {data['offppo']['steps_per_s']:.0f} | {data['ppo']['steps_per_s']:.0f} |")
+            if "acting_us_per_step" in data["offppo"]:
+                lines.append(
+                    f"| acting, us per step | {data['offppo']['acting_us_per_step']:.0f} "
+                    f"| {data['ppo']['acting_us_per_step']:.0f} |"
+                )
+                lines.append(
+                    f"| one gradient step (minibatch of 32), ms | {data['offppo']['gradient_step_ms']:.2f} "
+                    f"| {data['ppo']['gradient_step_ms']:.2f} (update total per minibatch) |"
+                )
+        elif name == "reuse":
+            lines += [
+                "Steps/s of the configurations the grid runner trains, built as it builds them: reuse_confirm.yml's "
+                "`offppo_reuse` (rollouts of 512, the whole 3-rollout replay each update: about 3 times PPO's "
+                "gradient steps per environment step) against main.yml's `ppo` (the paper's settings). Medians.",
+                "",
+                "| env | PPO steps/s | offppo_reuse steps/s | ratio | ratio per repetition |",
+                "|---|---|---|---|---|",
+            ]
+            for key, row in data.items():
+                med = row["median_steps_per_s"]
+                lines.append(
+                    f"| {key} | {med['ppo']:.0f} | {med['offppo_reuse']:.0f} | "
+                    f"{row['ratio_offppo_reuse_over_ppo']:.2f} | {_per_rep(row)} |"
+                )
+        elif name == "limit":
+            lines += [
+                "What an on-policy learner could reach here: env stepping alone (a fixed action), and OffPolicyPPO's "
+                "collection loop (replay, bookkeeping, callbacks) with a zero-cost policy and no update. Medians.",
+                "",
+                "| env | env alone steps/s | env + zero-cost policy steps/s |",
+                "|---|---|---|",
+            ]
+            for key, row in data.items():
+                lines.append(f"| {key} | {row['median_env_alone']:.0f} | {row['median_zero_cost_policy']:.0f} |")
         elif name == "replay_scaling":
             lines += [
                 "Each update uses 1024 samples (`sampling='uniform'`); the replay holds k rollouts of 1024 steps.",
@@ -339,7 +502,7 @@ def render_markdown(results_dir: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--sections", default="ratio,breakdown,replay_scaling,envs")
+    parser.add_argument("--sections", default="ratio,reuse,limit,breakdown,replay_scaling,envs")
     parser.add_argument("--envs", default="Hopper-v4,HalfCheetah-v4", help="envs of the ratio section")
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=3, help="timed learn iterations per measurement")
@@ -356,6 +519,10 @@ def main(argv: list[str] | None = None) -> int:
     for section in args.sections.split(","):
         if section == "ratio":
             results = section_ratio(envs, args.reps, args.iterations)
+        elif section == "reuse":
+            results = section_reuse(envs, args.reps, args.iterations)
+        elif section == "limit":
+            results = section_limit(envs[0], args.reps)
         elif section == "breakdown":
             results = section_breakdown(envs[0], args.iterations)
         elif section == "replay_scaling":

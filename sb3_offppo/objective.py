@@ -70,9 +70,14 @@ def approximate_kl(log_prob: th.Tensor, old_log_prob: th.Tensor, weights: th.Ten
     :param weights: ``w = pi_old(a|s) / mu(a|s)``, untruncated, or ``None``.
     :return: scalar.
     """
+    return approximate_kl_terms(log_prob, old_log_prob, weights).mean()
+
+
+def approximate_kl_terms(log_prob: th.Tensor, old_log_prob: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
+    """The per-sample terms ``w * ((ratio - 1) - log ratio)`` whose mean is :func:`approximate_kl`."""
     log_ratio = log_prob - old_log_prob
     terms = (th.exp(log_ratio) - 1) - log_ratio
-    return terms.mean() if weights is None else (weights * terms).mean()
+    return terms if weights is None else weights * terms
 
 
 def normalize_advantages(advantages: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
@@ -86,15 +91,42 @@ def normalize_advantages(advantages: th.Tensor, weights: th.Tensor | None = None
     gives PPO's normalisation (up to rounding). The scale stays SB3's plain std (a step-size convention that
     Adam mostly absorbs), so a few large weights cannot shrink it towards zero.
 
-    :param advantages: ``[n]`` advantages of one minibatch, ``n >= 2``.
-    :param weights: ``[n]`` detached ``w = pi_old/mu`` (after ``weight_cap``), or ``None``.
-    :return: ``[n]`` normalised advantages.
+    :param advantages: ``[n]`` advantages of one minibatch, ``n >= 2``, or ``[m, n]``: m minibatches at once.
+    :param weights: detached ``w = pi_old/mu`` (after ``weight_cap``) of the same shape, or ``None``.
+    :return: normalised advantages, each row on its own.
     """
     if weights is None:
-        centre = advantages.mean()
+        centre = advantages.mean(dim=-1, keepdim=True)
     else:
-        centre = (weights * advantages).sum() / weights.sum().clamp(min=th.finfo(weights.dtype).tiny)
-    return (advantages - centre) / (advantages.std() + 1e-8)
+        total = weights.sum(dim=-1, keepdim=True).clamp(min=th.finfo(weights.dtype).tiny)
+        centre = (weights * advantages).sum(dim=-1, keepdim=True) / total
+    return (advantages - centre) / (advantages.std(dim=-1, keepdim=True) + 1e-8)
+
+
+def normalize_advantages_by_minibatch(advantages: th.Tensor, batch_size: int, weights: th.Tensor | None = None) -> th.Tensor:
+    """:func:`normalize_advantages` of each consecutive minibatch of ``batch_size`` of an epoch in minibatch order,
+    all full minibatches in one pass; the last may be shorter, and one of a single sample is left as it is (as SB3's
+    PPO does: no std of one sample, SB3 issue #325).
+
+    :param advantages: ``[n]`` in minibatch order.
+    :param batch_size: ``M``.
+    :param weights: ``[n]`` or ``None``, as for :func:`normalize_advantages`.
+    :return: ``[n]``.
+    """
+    n_full = (len(advantages) // batch_size) * batch_size
+    if batch_size == 1:
+        return advantages
+    parts = []
+    if n_full > 0:
+        rows = advantages[:n_full].reshape(-1, batch_size)
+        row_weights = None if weights is None else weights[:n_full].reshape(-1, batch_size)
+        parts.append(normalize_advantages(rows, row_weights).reshape(-1))
+    tail = advantages[n_full:]
+    if len(tail) > 1:
+        parts.append(normalize_advantages(tail, None if weights is None else weights[n_full:]))
+    elif len(tail) == 1:
+        parts.append(tail)
+    return th.cat(parts)
 
 
 def effective_sample_size(weights: th.Tensor) -> th.Tensor:

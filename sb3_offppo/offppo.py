@@ -1,5 +1,6 @@
 """Off-Policy PPO (Meng et al., AAAI 2023) on top of Stable-Baselines3's on-policy machinery."""
 
+import functools
 import io
 import pathlib
 from typing import Any, ClassVar, NamedTuple, TypeVar
@@ -18,15 +19,18 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
 from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
+from sb3_offppo.fast_policy import MlpPolicyKernels, with_fused_adam
+from sb3_offppo.fast_policy import clip_grad_norm_ as fast_clip_grad_norm_
 from sb3_offppo.objective import (
     TorchDistribution,
     approximate_kl,
+    approximate_kl_terms,
     clipped_surrogate,
     distribution_kl,
     effective_sample_size,
     effective_sample_size_by_group,
     importance_weights,
-    normalize_advantages,
+    normalize_advantages_by_minibatch,
     weight_quantiles,
 )
 from sb3_offppo.std_bound import LogStdBoundMixin
@@ -85,6 +89,16 @@ def stratified_segment_length(n_steps: int, n_rollouts: int) -> int:
     into at least one block per rollout the replay holds (``n_steps / n_rollouts`` when it divides)."""
     limit = max(n_steps // n_rollouts, 1)
     return max(d for d in range(1, limit + 1) if n_steps % d == 0)
+
+
+def minibatch_means(values: th.Tensor, batch_size: int) -> th.Tensor:
+    """The mean of each consecutive run of ``batch_size`` values (the last run may be shorter): per-minibatch
+    statistics of an epoch whose values are stored in minibatch order."""
+    n_full = (len(values) // batch_size) * batch_size
+    means = [values[:n_full].reshape(-1, batch_size).mean(dim=1)]
+    if n_full < len(values):
+        means.append(values[n_full:].mean().reshape(1))
+    return th.cat(means)
 
 
 def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
@@ -201,6 +215,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         "MultiInputPolicy": MultiInputActorCriticPolicy,
     }
     replay_buffer: BehaviourReplayBuffer
+    # The bit-identical fast route through SB3's MlpPolicy (sb3_offppo/fast_policy.py) where it applies;
+    # False runs SB3's policy methods everywhere (the tests compare the two).
+    use_fast_policy: bool = True
 
     def __init__(
         self,
@@ -370,6 +387,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self.replay_buffer = self._make_replay_buffer()
+        self.policy_kwargs = with_fused_adam(self.policy_kwargs, self.device)
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, use_sde=self.use_sde, **self.policy_kwargs
         )
@@ -471,7 +489,17 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         # The replay is saved separately (save_replay_buffer), as in SB3's off-policy algorithms.
-        return [*super()._excluded_save_params(), "last_update_stats", *self._log_std_bound_excluded()]
+        return [*super()._excluded_save_params(), "last_update_stats", "_kernels", *self._log_std_bound_excluded()]
+
+    def _fast_policy(self) -> MlpPolicyKernels | None:
+        """The bit-identical fast route through an ``MlpPolicy`` (sb3_offppo/fast_policy.py), or ``None`` where
+        the policy is not exactly SB3's MlpPolicy (then SB3's own methods run)."""
+        if not self.use_fast_policy:
+            return None
+        kernels = getattr(self, "_kernels", None)
+        if kernels is None or kernels.policy is not self.policy:
+            kernels = self._kernels = MlpPolicyKernels.for_policy(self.policy)
+        return kernels if kernels is not None and kernels.usable() else None
 
     # ------------------------------------------------------------------ collection
     def collect_rollouts(
@@ -509,6 +537,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # Sample new weights for the state dependent exploration
         if self.use_sde:
             self.policy.reset_noise(env.num_envs)
+        kernels = self._fast_policy()
+        if kernels is not None:
+            kernels.refresh()
 
         callback.on_rollout_start()
         # Counted only after on_rollout_start, where a callback may save the model (the benchmark runner
@@ -520,12 +551,15 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 # Sample a new noise matrix
                 self.policy.reset_noise(env.num_envs)
 
-            with th.no_grad():
-                obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
-                distribution = self.policy.get_distribution(obs_tensor)
-                actions_tensor = distribution.get_actions()
-                log_probs = distribution.log_prob(actions_tensor)
-            actions = actions_tensor.cpu().numpy()
+            if kernels is not None:
+                actions, log_probs = kernels.act(self._last_obs)  # type: ignore[arg-type]
+            else:
+                with th.no_grad():
+                    obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
+                    distribution = self.policy.get_distribution(obs_tensor)
+                    actions_tensor = distribution.get_actions()
+                    log_probs = distribution.log_prob(actions_tensor).cpu().numpy()
+                actions = actions_tensor.cpu().numpy()
 
             # Rescale and perform action
             clipped_actions = actions
@@ -538,7 +572,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 else:
                     # Clip to the bounds for the env only: the replay keeps the sampled action,
                     # whose log-probability log mu is the one stored.
-                    clipped_actions = np.clip(clipped_actions, self.action_space.low, self.action_space.high)
+                    # np.clip's values through two ufuncs, without its Python wrappers (about 10 us a step).
+                    clipped_actions = np.minimum(np.maximum(clipped_actions, self.action_space.low), self.action_space.high)
 
             new_obs, rewards, dones, infos = env.step(clipped_actions)
             self.num_timesteps += env.num_envs
@@ -571,7 +606,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 last_original_obs,  # type: ignore[arg-type]
                 actions,
                 original_rewards,
-                log_probs.cpu().numpy(),
+                log_probs,
                 terminated,
                 truncated,
                 terminal_observations,
@@ -595,7 +630,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         return True
 
     def _check_finite(self, obs: Any, rewards: np.ndarray) -> None:
-        if not np.all(np.isfinite(rewards)):
+        if not np.isfinite(rewards).all():
             bad = np.flatnonzero(~np.isfinite(rewards))
             raise ValueError(
                 f"env returned a non-finite reward {rewards[bad]} for env index {bad.tolist()} at step "
@@ -604,7 +639,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         values = obs.values() if isinstance(obs, dict) else [obs]
         for array in values:
             array = np.asarray(array)
-            if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
+            if array.dtype.kind == "f" and not np.isfinite(array).all():
                 raise ValueError(
                     f"env returned a non-finite observation at step {self.num_timesteps}; "
                     "OffPolicyPPO does not train on NaN/Inf (VecCheckNan finds the source)"
@@ -640,7 +675,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         return obs.reshape(leading, *obs.shape[2:])
 
     @staticmethod
-    def _index_obs(obs: th.Tensor | TensorDict, index: th.Tensor) -> th.Tensor | TensorDict:
+    def _index_obs(obs: th.Tensor | TensorDict, index: th.Tensor | slice) -> th.Tensor | TensorDict:
         if isinstance(obs, dict):
             return {key: value[index] for key, value in obs.items()}
         return obs[index]
@@ -795,8 +830,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     ) -> tuple[dict[str, list[th.Tensor]], th.Tensor]:
         """N epochs over shuffled minibatches of M (Algorithm 1's inner loops), as in SB3 2.9.2
         ``PPO.train``; what differs: the surrogate carries ``w``, the value targets are V-trace's,
-        the advantages may be centred on their ``w``-weighted mean (``advantage_normalization``),
-        and per-minibatch statistics stay tensors (no host sync per step unless ``target_kl``)."""
+        the advantages may be centred on their ``w``-weighted mean (``advantage_normalization``).
+        For speed (the same numbers): each epoch's data is gathered once in minibatch order, so a
+        minibatch is a slice; an ``MlpPolicy`` takes the fast route of sb3_offppo/fast_policy.py; the
+        approximate KL and clip fraction are computed per minibatch but after the epoch, from the
+        minibatches' detached log-probabilities, in a few ops instead of a few per minibatch; no host
+        sync per step unless ``target_kl`` needs the KL before each step."""
         n_samples = batch.returns.shape[0]
         losses: dict[str, list[th.Tensor]] = {
             key: [] for key in ("entropy_loss", "policy_gradient_loss", "value_loss", "approx_kl", "clip_fraction")
@@ -804,66 +843,111 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         continue_training = True
         loss = th.zeros(())
         centre_on_weighted_mean = self.advantage_normalization == "weighted"
+        kernels = self._fast_policy()
         # Untruncated w = pi_old/mu for the KL estimate: weight_cap shapes the objective, not the measurement.
         kl_weights = th.exp(batch.log_rhos.reshape(n_samples))
+        parameters = list(self.policy.parameters())  # once, not a module walk per step
+        # torch's, or the same ops without its grouping by device and dtype for an MlpPolicy (one of each).
+        clip_grad_norm_ = fast_clip_grad_norm_ if kernels is not None else th.nn.utils.clip_grad_norm_
+        # ent_coef = 0 (SB3's default and the paper's): the entropy term adds exact zeros to the loss and its
+        # gradient, so it is computed for the log only, outside the graph (the same parameters bit for bit).
+        entropy_in_graph = self.ent_coef != 0
+        evaluate_actions = (
+            functools.partial(kernels.evaluate_actions, entropy_with_grad=entropy_in_graph)
+            if kernels is not None
+            else self.policy.evaluate_actions
+        )
+        per_sample = (
+            batch.actions,
+            batch.old_log_prob,
+            batch.advantages,
+            batch.weights,
+            batch.returns,
+            batch.old_values,
+            kl_weights,
+        )
         for epoch in range(self.n_epochs):
-            losses["approx_kl"] = []  # PPO reports the last epoch's approximate KL
             # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
             # SB3's RolloutBuffer.get, so a one-rollout replay reproduces PPO's minibatches.
             permutation = th.as_tensor(np.random.permutation(n_samples), device=self.device)
+            observations = self._index_obs(batch.observations, permutation)
+            actions, old_log_prob, advantages, weights, returns, old_values, epoch_kl_weights = (
+                tensor[permutation] for tensor in per_sample
+            )
+            if self.normalize_advantage:
+                # Each minibatch's advantages normalised on their own, as per step in PPO, all at once.
+                advantages = normalize_advantages_by_minibatch(
+                    advantages, self.batch_size, weights if centre_on_weighted_mean else None
+                )
+            # The epoch's log pi, detached, in minibatch order: its statistics after the epoch.
+            epoch_log_prob = th.empty_like(old_log_prob)
+            n_seen = 0
             for start in range(0, n_samples, self.batch_size):
-                index = permutation[start : start + self.batch_size]
-                old_log_prob = batch.old_log_prob[index]
-                values_pred, log_prob, entropy = self.policy.evaluate_actions(
-                    self._index_obs(batch.observations, index),  # type: ignore[arg-type]
-                    batch.actions[index],
+                minibatch = slice(start, start + self.batch_size)
+                values_pred, log_prob, entropy = evaluate_actions(
+                    self._index_obs(observations, minibatch),  # type: ignore[arg-type]
+                    actions[minibatch],
                 )
                 values_pred = values_pred.flatten()
-                advantages = batch.advantages[index]
-                weights = batch.weights[index]
-                # Normalization does not make sense if mini batchsize == 1, see SB3 issue #325
-                if self.normalize_advantage and len(advantages) > 1:
-                    advantages = normalize_advantages(advantages, weights if centre_on_weighted_mean else None)
+                minibatch_advantages = advantages[minibatch]
+                minibatch_weights = weights[minibatch]
 
                 # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-                surrogate = clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range)
+                surrogate = clipped_surrogate(
+                    log_prob, old_log_prob[minibatch], minibatch_advantages, minibatch_weights, clip_range
+                )
                 policy_loss = -surrogate.mean()
 
                 if clip_range_vf is None:
                     values_clipped = values_pred
                 else:
                     # Clip the difference to the values at the start of the update, as PPO does.
-                    old_values = batch.old_values[index]
-                    values_clipped = old_values + th.clamp(values_pred - old_values, -clip_range_vf, clip_range_vf)
+                    minibatch_old_values = old_values[minibatch]
+                    values_clipped = minibatch_old_values + th.clamp(
+                        values_pred - minibatch_old_values, -clip_range_vf, clip_range_vf
+                    )
                 # Regress V_w(s) on the V-trace targets (MSE).
-                value_loss = F.mse_loss(batch.returns[index], values_clipped)
+                value_loss = F.mse_loss(returns[minibatch], values_clipped)
 
                 # Entropy loss favours exploration; approximate it when no analytical form exists.
                 entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
 
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                if entropy_in_graph:
+                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                else:
+                    loss = policy_loss + self.vf_coef * value_loss
 
-                with th.no_grad():
-                    ratio = th.exp(log_prob - old_log_prob)
-                    # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), weighted by w: the actions come
-                    # from mu, not pi_old. For target_kl and train/approx_kl.
-                    approx_kl = approximate_kl(log_prob, old_log_prob, kl_weights[index])
-                    losses["policy_gradient_loss"].append(policy_loss.detach())
-                    losses["value_loss"].append(value_loss.detach())
-                    losses["entropy_loss"].append(entropy_loss.detach())
-                    losses["clip_fraction"].append(th.mean((th.abs(ratio - 1) > clip_range).float()))
-                    losses["approx_kl"].append(approx_kl)
+                losses["policy_gradient_loss"].append(policy_loss.detach())
+                losses["value_loss"].append(value_loss.detach())
+                losses["entropy_loss"].append(entropy_loss.detach())
+                epoch_log_prob[minibatch] = log_prob.detach()
+                n_seen = min(start + self.batch_size, n_samples)
 
-                if self.target_kl is not None and approx_kl.item() > 1.5 * self.target_kl:
-                    continue_training = False
-                    if self.verbose >= 1:
-                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl.item():.2f}")
-                    break
+                if self.target_kl is not None:
+                    with th.no_grad():
+                        # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), weighted by w: the actions come
+                        # from mu, not pi_old.
+                        approx_kl = approximate_kl(log_prob, old_log_prob[minibatch], epoch_kl_weights[minibatch])
+                    if approx_kl.item() > 1.5 * self.target_kl:
+                        continue_training = False
+                        if self.verbose >= 1:
+                            print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl.item():.2f}")
+                        break
 
                 self.policy.optimizer.zero_grad()
                 loss.backward()
-                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                clip_grad_norm_(parameters, self.max_grad_norm)
                 self.policy.optimizer.step()
+
+            # Per-minibatch approximate KL and clip fraction of this epoch (the minibatches seen, the one that
+            # stopped it included), as SB3's PPO appends them at each step. PPO reports the last epoch's KL.
+            with th.no_grad():
+                seen = slice(0, n_seen)
+                log_ratio_terms = approximate_kl_terms(epoch_log_prob[seen], old_log_prob[seen], epoch_kl_weights[seen])
+                ratio = th.exp(epoch_log_prob[seen] - old_log_prob[seen])
+                clipped = (th.abs(ratio - 1) > clip_range).float()
+                losses["approx_kl"] = list(minibatch_means(log_ratio_terms, self.batch_size))
+                losses["clip_fraction"].extend(minibatch_means(clipped, self.batch_size))
 
             self._n_updates += 1
             if not continue_training:

@@ -351,12 +351,15 @@ def test_non_finite_env_data_raises(bad: str) -> None:
 
 
 @pytest.mark.parametrize("nan_at_step", [1, 4])
-def test_divergence_raises_at_the_update_that_diverged(nan_at_step: int) -> None:
+@pytest.mark.parametrize("fast_route", [True, False])
+def test_divergence_raises_at_the_update_that_diverged(nan_at_step: int, fast_route: bool) -> None:
     """A NaN gradient (standing in for an exploding update) must stop training with our error at the
-    update where it happened: at gradient step 1 of 4, torch's distribution check fires at the next
-    minibatch; at step 4, the last of the update, only the end-of-update check can see it."""
+    update where it happened. Through SB3's methods, at gradient step 1 of 4 torch's distribution check fires
+    at the next minibatch; at step 4, the last of the update, only the end-of-update check can see it. The
+    fast route builds no distribution objects: the end-of-update check sees both."""
     # 2 epochs x 2 minibatches per update: "uniform" draws K = 32 samples from the first update on.
     model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", sampling="uniform", **SMALL)
+    model.use_fast_policy = fast_route
     calls = []
 
     def poison(grad: th.Tensor) -> th.Tensor:
@@ -367,8 +370,8 @@ def test_divergence_raises_at_the_update_that_diverged(nan_at_step: int) -> None
     with pytest.raises(TrainingDivergedError, match=r"rollout 1 \(timestep 32\)") as info:
         model.learn(96)
     assert isinstance(info.value, FloatingPointError)
-    # Mid-update the cause is torch's error about the distribution's parameters; at the end, none.
-    assert isinstance(info.value.__cause__, ValueError) == (nan_at_step < 4)
+    # Mid-update (SB3's methods) the cause is torch's error about the distribution's parameters; else none.
+    assert isinstance(info.value.__cause__, ValueError) == (nan_at_step < 4 and not fast_route)
     assert model.num_timesteps == 32
 
 
@@ -399,25 +402,25 @@ def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
 def test_advantage_normalization_receives_the_behaviour_weights(mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
     import sb3_offppo.offppo as offppo_module
 
-    calls: list[th.Tensor | None] = []
-    original = offppo_module.normalize_advantages
+    calls: list[tuple[int, th.Tensor | None]] = []
+    original = offppo_module.normalize_advantages_by_minibatch
 
-    def recording(advantages: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
-        calls.append(weights)
-        return original(advantages, weights)
+    def recording(advantages: th.Tensor, batch_size: int, weights: th.Tensor | None = None) -> th.Tensor:
+        calls.append((batch_size, weights))
+        return original(advantages, batch_size, weights)
 
-    monkeypatch.setattr(offppo_module, "normalize_advantages", recording)
+    monkeypatch.setattr(offppo_module, "normalize_advantages_by_minibatch", recording)
     model = OffPolicyPPO(
         "MlpPolicy", "Pendulum-v1", buffer_size=96, sampling="uniform", advantage_normalization=mode, **SMALL
     ).learn(4 * 32)
-    # One call per minibatch: _n_updates counts epochs (as in SB3), each of 2 minibatches of 16.
-    assert len(calls) == model._n_updates * 2
+    # One call per epoch (_n_updates counts epochs, as in SB3), normalising its 2 minibatches of 16 each on its own.
+    assert len(calls) == model._n_updates and all(batch_size == 16 for batch_size, _ in calls)
     if mode == "unweighted":
-        assert all(weights is None for weights in calls)
+        assert all(weights is None for _, weights in calls)
     else:
-        assert all(weights is not None and weights.shape == (16,) for weights in calls)
+        assert all(weights is not None and weights.shape == (32,) for _, weights in calls)
         # Past the first update the replay holds older rollouts, so the weights are not all 1.
-        assert any(not th.allclose(weights, th.ones_like(weights)) for weights in calls if weights is not None)
+        assert any(not th.allclose(weights, th.ones_like(weights)) for _, weights in calls if weights is not None)
 
 
 def test_schedules_and_target_kl() -> None:
@@ -567,23 +570,36 @@ def test_total_variation_matches_geppos_form() -> None:
 
 def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 30, item 6: train/approx_kl is the mean over the last epoch's minibatches (PPO's convention), of the
-    w-weighted estimator (item 3)."""
+    w-weighted estimator (item 3); train/clip_fraction the mean over all minibatches. The reference is computed
+    here from what each gradient step saw (recorded at the surrogate), not by the code under test."""
     import sb3_offppo.offppo as offppo_module
 
-    values: list[float] = []
-    original = offppo_module.approximate_kl
+    seen: list[tuple[th.Tensor, th.Tensor, th.Tensor]] = []
+    original = offppo_module.clipped_surrogate
 
-    def recording(log_prob: th.Tensor, old_log_prob: th.Tensor, weights: th.Tensor | None = None) -> th.Tensor:
-        assert weights is not None  # the importance weights reach the estimator
-        value = original(log_prob, old_log_prob, weights)
-        values.append(float(value))
-        return value
+    def recording(log_prob: th.Tensor, old_log_prob: th.Tensor, advantages: th.Tensor, weights: th.Tensor, clip: float):
+        seen.append((log_prob.detach().clone(), old_log_prob.clone(), weights.clone()))
+        return original(log_prob, old_log_prob, advantages, weights, clip)
 
-    monkeypatch.setattr(offppo_module, "approximate_kl", recording)
-    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=32, n_steps=32, batch_size=8, n_epochs=3, seed=0)
-    model.learn(32)
-    assert len(values) == 3 * 4
-    assert model.last_update_stats["approx_kl"] == pytest.approx(np.mean(values[-4:]), rel=1e-6)
+    monkeypatch.setattr(offppo_module, "clipped_surrogate", recording)
+    model = OffPolicyPPO(
+        "MlpPolicy", "Pendulum-v1", buffer_size=64, n_steps=32, batch_size=12, n_epochs=3, sampling="all", seed=0
+    )
+    model.learn(64)
+    # The second update: the whole replay, 64 samples in minibatches of 12 (five of 12 and one of 4), 3 epochs.
+    steps = seen[-18:]
+    assert [len(s[0]) for s in steps[:6]] == [12, 12, 12, 12, 12, 4]
+
+    def k3(log_prob: th.Tensor, old: th.Tensor, weights: th.Tensor) -> float:
+        # weight_cap is None: the weights the surrogate got are the untruncated w.
+        log_ratio = log_prob - old
+        return float(th.mean(weights * ((th.exp(log_ratio) - 1) - log_ratio)))
+
+    expected_kl = np.mean([k3(*s) for s in steps[-6:]])
+    expected_clip = np.mean([float(th.mean((th.abs(th.exp(lp - old) - 1) > 0.2).float())) for lp, old, _ in steps])
+    assert model.last_update_stats["approx_kl"] == pytest.approx(expected_kl, rel=1e-5)
+    assert model.last_update_stats["clip_fraction"] == pytest.approx(expected_clip, abs=1e-7)
+    assert expected_kl > 0
 
 
 def test_log_std_change_limit_bounds_each_updates_change_of_the_std(tmp_path: pathlib.Path) -> None:

@@ -42,3 +42,21 @@ def test_breakdown_and_replay_scaling_write_their_tables(tmp_path: Path) -> None
     assert 34 < scaling["1"]["bytes_per_stored_step"] < 34 + 12 * 1024 / 200 / 1024 + 1
     report = (tmp_path / "THROUGHPUT.md").read_text()
     assert "| gradient steps |" in report and "## ratio" in report and "not run" in report
+
+
+@pytest.mark.slow
+def test_limit_and_reuse_sections_measure_what_they_name(tmp_path: Path) -> None:
+    args = ["--iterations", "1", "--reps", "1", "--out", str(tmp_path)]
+    assert throughput.main(["--sections", "limit", "--envs", "Pendulum-v1", *args]) == 0
+    limit = json.loads((tmp_path / "limit.json").read_text())["results"]["Pendulum-v1"]
+    # The loop with a zero-cost policy does everything env stepping alone does, and more.
+    assert 0 < limit["median_zero_cost_policy"] < limit["median_env_alone"]
+    assert throughput.main(["--sections", "reuse", "--envs", "Hopper-v4", *args]) == 0
+    reuse = json.loads((tmp_path / "reuse.json").read_text())["results"]["Hopper-v4"]
+    assert set(reuse["median_steps_per_s"]) == {"offppo_reuse", "ppo"} and len(reuse["ratio_per_rep"]) == 1
+    # The models are the grid runner's: reuse_confirm.yml's offppo_reuse and main.yml's ppo.
+    model = throughput.make_grid_model("offppo_reuse", "Hopper-v4", seed=0)
+    assert (model.n_steps, model.batch_size, model.sampling, model.lr_adaptation) == (512, 48, "all", "tv")
+    assert model.replay_buffer.capacity == 3 * 512
+    report = (tmp_path / "THROUGHPUT.md").read_text()
+    assert "## limit" in report and "| Hopper-v4 |" in report

@@ -1,0 +1,270 @@
+"""Issue 28: the fast route through SB3's MlpPolicy (sb3_offppo/fast_policy.py) gives SB3's numbers.
+
+References are SB3's own methods (``policy.get_distribution``, ``policy.evaluate_actions``,
+``torch.nn.utils.clip_grad_norm_``) and OffPolicyPPO with the route switched off. The route runs the same ops
+in the same order, so on one machine the results are bit for bit equal (measured); the assertions allow 1e-6
+so that a BLAS that rounds a batch-1 ``mm`` differently from ``F.linear`` still passes.
+"""
+
+import pathlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.common.utils import obs_as_tensor
+
+from sb3_offppo import OffPolicyPPO
+from sb3_offppo.fast_policy import MlpPolicyKernels, clip_grad_norm_, with_fused_adam
+from sb3_offppo.objective import normalize_advantages, normalize_advantages_by_minibatch
+from sb3_offppo.offppo import minibatch_means
+
+TOL = dict(rtol=0, atol=1e-6)
+
+CASES = {
+    "gaussian": ("Pendulum-v1", {}),
+    "gaussian_relu_wide": ("Pendulum-v1", {"policy_kwargs": {"activation_fn": th.nn.ReLU, "net_arch": [32, 16]}}),
+    "gaussian_separate_extractors": ("Pendulum-v1", {"policy_kwargs": {"share_features_extractor": False}}),
+    "gsde": ("Pendulum-v1", {"use_sde": True}),
+    "categorical": ("CartPole-v1", {}),
+}
+
+
+def _model(case: str, n_envs: int = 1, **kwargs) -> OffPolicyPPO:
+    env_id, case_kwargs = CASES[case]
+
+    settings = {"n_steps": 64, "batch_size": 16, "seed": 0, **case_kwargs, **kwargs}
+    return OffPolicyPPO("MlpPolicy", make_vec_env(env_id, n_envs=n_envs, seed=0), **settings)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_acting_gives_sb3s_actions_and_log_probs_from_the_same_draws(case: str, n_envs: int) -> None:
+    model = _model(case, n_envs)
+    kernels = model._fast_policy()
+    assert kernels is not None
+    policy = model.policy
+    policy.set_training_mode(False)
+    if model.use_sde:
+        policy.reset_noise(n_envs)
+    # Move the weights off their initialisation so every term matters.
+    with th.no_grad():
+        for param in policy.parameters():
+            param.add_(0.3 * th.randn_like(param))
+    kernels.refresh()
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        obs = (rng.standard_normal((n_envs, *model.observation_space.shape)) * 2).astype(np.float32)
+        state = th.random.get_rng_state()
+        with th.no_grad():
+            distribution = policy.get_distribution(obs_as_tensor(obs, model.device))
+            expected_actions = distribution.get_actions()
+            expected_log_prob = distribution.log_prob(expected_actions)
+        expected_state = th.random.get_rng_state()
+        th.random.set_rng_state(state)
+        actions, log_prob = kernels.act(obs)
+        # The same random stream: the same draws taken, none more.
+        assert th.equal(th.random.get_rng_state(), expected_state)
+        np.testing.assert_allclose(actions, expected_actions.numpy(), **TOL)
+        np.testing.assert_allclose(log_prob, expected_log_prob.numpy(), **TOL)
+        assert actions.dtype == expected_actions.numpy().dtype and log_prob.shape == (n_envs,)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("entropy_with_grad", [True, False])
+def test_evaluate_actions_gives_sb3s_values_log_probs_entropy_and_gradients(case: str, entropy_with_grad: bool) -> None:
+    model = _model(case)
+    kernels = model._fast_policy()
+    assert kernels is not None
+    policy = model.policy
+    if model.use_sde:
+        policy.reset_noise(1)
+    obs = th.randn(40, *model.observation_space.shape)
+    with th.no_grad():
+        actions = policy.get_distribution(obs).get_actions()
+
+    def loss_and_grads(evaluate) -> tuple[list[th.Tensor], list[th.Tensor]]:
+        policy.optimizer.zero_grad()
+        values, log_prob, entropy = evaluate(obs, actions)
+        loss = values.square().mean() - log_prob.mean()
+        if entropy_with_grad and entropy is not None:
+            loss = loss - 0.1 * entropy.mean()
+        loss.backward()
+        outputs = [values.detach(), log_prob.detach()] + ([] if entropy is None else [entropy.detach()])
+        return outputs, [p.grad.clone() if p.grad is not None else th.zeros_like(p) for p in policy.parameters()]
+
+    expected, expected_grads = loss_and_grads(policy.evaluate_actions)
+    got, grads = loss_and_grads(lambda o, a: kernels.evaluate_actions(o, a, entropy_with_grad=entropy_with_grad))
+    for a, b in zip(got, expected, strict=True):
+        th.testing.assert_close(a, b, **TOL)
+    for a, b in zip(grads, expected_grads, strict=True):
+        th.testing.assert_close(a, b, **TOL)
+
+
+@pytest.mark.parametrize(
+    "case, kwargs",
+    [
+        ("gaussian", {}),
+        ("gaussian", {"sampling": "all", "buffer_size": 192, "clip_range_vf": 0.2, "ent_coef": 0.01}),
+        ("gaussian", {"advantage_normalization": "weighted", "batch_size": 20}),
+        ("gaussian", {"target_kl": 1e-6}),  # early stop: the check needs the KL before each step
+        ("gsde", {}),
+        ("categorical", {"ent_coef": 0.01}),
+    ],
+)
+def test_learning_with_the_fast_route_matches_learning_without_it(case: str, kwargs: dict) -> None:
+    """Whole learn() calls: collection (log mu), the gradient steps and their statistics, against SB3's methods."""
+    models = []
+    for fast in (True, False):
+        model = _model(case, **kwargs)
+        model.use_fast_policy = fast
+        model.learn(192)
+        assert (model._fast_policy() is not None) is fast
+        models.append(model)
+    fast_model, reference = models
+    replay_size = reference.replay_buffer.size()
+    np.testing.assert_allclose(
+        fast_model.replay_buffer.behaviour_log_probs[:replay_size],
+        reference.replay_buffer.behaviour_log_probs[:replay_size],
+        **TOL,
+    )
+    for a, b in zip(fast_model.policy.parameters(), reference.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    for key in ("approx_kl", "clip_fraction", "policy_gradient_loss", "value_loss", "entropy_loss", "kl_pi_old_pi_new"):
+        assert fast_model.last_update_stats[key] == pytest.approx(reference.last_update_stats[key], rel=1e-4, abs=1e-7)
+
+
+class _CustomPolicy(ActorCriticPolicy):
+    """A user's subclass: the route does not know what it changed, so SB3's methods must run."""
+
+
+class _ScaledFlatten(FlattenExtractor):
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return 2 * super().forward(observations)
+
+
+class _DictEnv(gym.Env):
+    observation_space = spaces.Dict({"x": spaces.Box(-1, 1, (2,), np.float32)})
+    action_space = spaces.Box(-1, 1, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return {"x": np.zeros(2, np.float32)}, {}
+
+    def step(self, action):
+        return {"x": np.zeros(2, np.float32)}, 0.0, False, False, {}
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: OffPolicyPPO(_CustomPolicy, "Pendulum-v1", n_steps=64, batch_size=16),
+        lambda: OffPolicyPPO(
+            "MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=16, policy_kwargs={"activation_fn": th.nn.ELU}
+        ),
+        lambda: OffPolicyPPO(
+            "MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=16, policy_kwargs={"features_extractor_class": _ScaledFlatten}
+        ),
+        lambda: OffPolicyPPO("MultiInputPolicy", _DictEnv(), n_steps=64, batch_size=16),
+    ],
+    ids=["subclass", "elu", "custom_extractor", "dict_obs"],
+)
+def test_policies_the_route_does_not_know_keep_sb3s_methods_and_still_learn(make) -> None:
+    model = make()
+    assert model._fast_policy() is None
+    model.learn(128)
+    assert model.last_update_stats["n_samples"] > 0
+
+
+def test_a_hook_on_the_policy_switches_the_route_off_so_the_hook_runs() -> None:
+    model = _model("gaussian")
+    assert model._fast_policy() is not None
+    calls: list[int] = []
+    handle = model.policy.action_net.register_forward_hook(lambda module, args, output: calls.append(1))
+    assert model._fast_policy() is None
+    model.learn(64)
+    assert calls  # SB3's methods ran, with the hook
+    handle.remove()
+    assert model._fast_policy() is not None
+
+
+def test_clip_grad_norm_is_torchs_op_for_op() -> None:
+    generator = th.Generator().manual_seed(0)
+    for scale in (1e-3, 1.0, 50.0):
+        params = [th.nn.Parameter(th.zeros(shape)) for shape in ((64, 11), (64,), (3,), (1,))]
+        copies = [th.nn.Parameter(th.zeros_like(p)) for p in params]
+        for p, q in zip(params, copies, strict=True):
+            p.grad = scale * th.randn(p.shape, generator=generator)
+            q.grad = p.grad.clone()
+        clip_grad_norm_(params, 0.5)
+        th.nn.utils.clip_grad_norm_(copies, 0.5)
+        for p, q in zip(params, copies, strict=True):
+            assert th.equal(p.grad, q.grad)
+        # Large gradients come out with norm 0.5; small ones (norm below 0.5) are left as they were.
+        norm = float(th.linalg.vector_norm(th.cat([p.grad.flatten() for p in params])))
+        assert norm == pytest.approx(0.5, rel=1e-5) if scale > 1 else norm < 0.5
+
+
+def test_default_optimiser_is_sb3s_adam_with_the_fused_kernel_and_the_users_choice_is_kept(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=16, seed=0)
+    group = model.policy.optimizer.param_groups[0]
+    assert isinstance(model.policy.optimizer, th.optim.Adam) and group["fused"] is True and group["eps"] == 1e-5
+    model.learn(128)
+    model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip")
+    assert loaded.policy.optimizer.param_groups[0]["fused"] is True
+    for a, b in zip(model.policy.parameters(), loaded.policy.parameters(), strict=True):
+        assert th.equal(a, b)
+    loaded.set_env(model.get_env())
+    loaded.learn(64, reset_num_timesteps=False)
+    # The user's optimiser settings and class are left alone.
+    assert with_fused_adam({"optimizer_kwargs": {"eps": 1e-8}}, th.device("cpu")) == {"optimizer_kwargs": {"eps": 1e-8}}
+    assert with_fused_adam({"optimizer_class": th.optim.SGD}, th.device("cpu")) == {"optimizer_class": th.optim.SGD}
+    user = OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, policy_kwargs={"optimizer_kwargs": {"eps": 1e-7}})
+    assert user.policy.optimizer.param_groups[0]["fused"] is None and user.policy.optimizer.param_groups[0]["eps"] == 1e-7
+
+
+def test_fused_adam_differs_from_sb3s_adam_only_by_rounding() -> None:
+    runs = []
+    for kwargs in ({}, {"policy_kwargs": {"optimizer_kwargs": {"eps": 1e-5}}}):
+        model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=16, seed=0, **kwargs)
+        model.learn(256)
+        runs.append(list(model.policy.parameters()))
+    assert runs[0][0].shape == runs[1][0].shape
+    for a, b in zip(*runs, strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=1e-5)
+
+
+def test_the_route_is_rebuilt_for_a_new_policy_and_not_saved(tmp_path: pathlib.Path) -> None:
+    model = _model("gaussian")
+    kernels = model._fast_policy()
+    assert isinstance(kernels, MlpPolicyKernels) and kernels.policy is model.policy
+    model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip")
+    assert loaded._fast_policy() is not None and loaded._fast_policy().policy is loaded.policy
+
+
+@pytest.mark.parametrize("batch_size, n", [(8, 64), (8, 61), (8, 57), (1, 5), (16, 10)])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_normalising_every_minibatch_at_once_equals_normalising_each(batch_size: int, n: int, weighted: bool) -> None:
+    generator = th.Generator().manual_seed(n)
+    advantages = 5 * th.randn(n, generator=generator) + 2
+    weights = th.rand(n, generator=generator) * 3 if weighted else None
+    got = normalize_advantages_by_minibatch(advantages, batch_size, weights)
+    for start in range(0, n, batch_size):
+        part = slice(start, start + batch_size)
+        chunk = advantages[part]
+        # SB3 leaves a minibatch of one sample as it is (SB3 issue #325).
+        expected = chunk if len(chunk) == 1 else normalize_advantages(chunk, None if weights is None else weights[part])
+        th.testing.assert_close(got[part], expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("batch_size, n", [(8, 64), (8, 61), (10, 7)])
+def test_minibatch_means_are_the_means_of_each_minibatch(batch_size: int, n: int) -> None:
+    values = th.randn(n, generator=th.Generator().manual_seed(0))
+    expected = th.stack([values[s : s + batch_size].mean() for s in range(0, n, batch_size)])
+    th.testing.assert_close(minibatch_means(values, batch_size), expected, rtol=0, atol=1e-7)
