@@ -31,6 +31,8 @@ from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from torch import nn
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+# The constant as float32 torch uses it with a float32 tensor (and numpy with a Python float, NEP 50).
+_LOG_SQRT_2PI_F32 = np.float32(LOG_SQRT_2PI)
 _ACTIVATIONS = {nn.Tanh: th.tanh, nn.ReLU: th.relu}
 _ACTIVATIONS_INPLACE = {th.tanh: th.tanh_, th.relu: th.relu_}
 
@@ -156,9 +158,16 @@ class MlpPolicyKernels:
             mean_t += self._acting_head[1]
             noise_t = th.empty(mean_t.shape, dtype=mean_t.dtype).normal_()  # Normal.rsample's draw
         mean, noise = mean_t.numpy(), noise_t.numpy()
-        actions = mean + noise * self._scale
-        log_prob = (-((actions - mean) ** 2) / self._two_var - self._log_scale - LOG_SQRT_2PI).sum(axis=1)
-        return actions, log_prob
+        # loc + eps * scale, then Normal.log_prob's -((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi)),
+        # summed over the action dims; as ufuncs writing in place (half the time of the expression).
+        actions = np.add(mean, np.multiply(noise, self._scale))
+        log_prob = np.subtract(actions, mean)
+        np.multiply(log_prob, log_prob, out=log_prob)
+        np.negative(log_prob, out=log_prob)
+        np.divide(log_prob, self._two_var, out=log_prob)
+        np.subtract(log_prob, self._log_scale, out=log_prob)
+        np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
+        return actions, log_prob.sum(axis=1)
 
     def _act_on_device(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Off the CPU: the latent on the device, then SB3's distribution head."""
