@@ -81,9 +81,8 @@ class MlpPolicyKernels:
         self.action_net: nn.Linear = policy.action_net  # type: ignore[assignment]
         self.value_net: nn.Linear = policy.value_net  # type: ignore[assignment]
         self.gaussian = type(policy.action_dist) is DiagGaussianDistribution
-        self._scale: np.ndarray | None = None
-        self._two_var: np.ndarray | None = None
-        self._log_scale: np.ndarray | None = None
+        # Set by refresh() before each rollout.
+        self._scale = self._two_var = self._log_scale = np.empty(0, dtype=np.float32)
 
     @classmethod
     def for_policy(cls, policy: nn.Module) -> "MlpPolicyKernels | None":
@@ -160,14 +159,14 @@ class MlpPolicyKernels:
         mean, noise = mean_t.numpy(), noise_t.numpy()
         # loc + eps * scale, then Normal.log_prob's -((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi)),
         # summed over the action dims; as ufuncs writing in place (half the time of the expression).
-        actions = np.add(mean, np.multiply(noise, self._scale))
-        log_prob = np.subtract(actions, mean)
+        sampled = np.add(mean, np.multiply(noise, self._scale))
+        log_prob = np.subtract(sampled, mean)
         np.multiply(log_prob, log_prob, out=log_prob)
         np.negative(log_prob, out=log_prob)
         np.divide(log_prob, self._two_var, out=log_prob)
         np.subtract(log_prob, self._log_scale, out=log_prob)
         np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
-        return actions, log_prob.sum(axis=1)
+        return sampled, log_prob.sum(axis=1)
 
     def _act_on_device(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Off the CPU: the latent on the device, then SB3's distribution head."""
@@ -223,3 +222,65 @@ def clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> None:
     total_norm = th.linalg.vector_norm(th.stack(th._foreach_norm(grads, 2.0)), 2.0)
     clip_coef = float(max_norm) / (total_norm + 1e-6)
     th._foreach_mul_(grads, th.clamp(clip_coef, max=1.0))
+
+
+class FusedAdamStep:
+    """``optimizer.step()`` of a fused ``torch.optim.Adam`` (torch 2.13), as its kernel call only: the step counts
+    ``+ 1`` and ``torch._fused_adam_`` on the same state tensors, with the same arguments as ``Adam.step``. What it
+    leaves out is the per-step Python of ``Adam.step`` (grouping the parameters, reading their state, the
+    profiler hooks): about 0.2 ms of a 1.8 ms gradient step here. The state stays the optimiser's, so
+    ``state_dict`` and save/load see every step. Build it per update with :meth:`for_optimizer`, which returns
+    ``None`` (use ``optimizer.step()``) unless it is exactly that case: one parameter group, ``fused=True``, plain
+    Adam (no amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor lr or grad scaler), the
+    state of every parameter already made by a first ``step()``, and no step hooks."""
+
+    def __init__(self, group: dict, states: list[dict]) -> None:
+        self.params = group["params"]
+        self.exp_avgs = [state["exp_avg"] for state in states]
+        self.exp_avg_sqs = [state["exp_avg_sq"] for state in states]
+        self.steps = [state["step"] for state in states]
+        self.kwargs = dict(
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=group["betas"][0],
+            beta2=group["betas"][1],
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+
+    @classmethod
+    def for_optimizer(cls, optimizer: th.optim.Optimizer) -> "FusedAdamStep | None":
+        from torch.optim import optimizer as optimizer_globals
+
+        if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1:
+            return None
+        group = optimizer.param_groups[0]
+        plain = not any(
+            group.get(key) for key in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+        )
+        if group.get("fused") is not True or not plain or isinstance(group["lr"], th.Tensor):
+            return None
+        if any(isinstance(beta, th.Tensor) for beta in group["betas"]):
+            return None
+        if getattr(optimizer, "grad_scale", None) is not None or getattr(optimizer, "found_inf", None) is not None:
+            return None
+        hooks = (optimizer._optimizer_step_pre_hooks, optimizer._optimizer_step_post_hooks)
+        global_hooks = (optimizer_globals._global_optimizer_pre_hooks, optimizer_globals._global_optimizer_post_hooks)
+        if any(hooks) or any(global_hooks):
+            return None
+        states = [optimizer.state.get(param, {}) for param in group["params"]]
+        if not all("step" in state and "exp_avg" in state for state in states):
+            return None
+        return cls(group, states)
+
+    def step(self) -> bool:
+        """One Adam step; ``False`` (nothing done) if a parameter has no gradient: then use ``optimizer.step()``."""
+        grads = [param.grad for param in self.params]
+        if any(grad is None for grad in grads):
+            return False
+        th._foreach_add_(self.steps, 1)
+        th._fused_adam_(self.params, grads, self.exp_avgs, self.exp_avg_sqs, [], self.steps, **self.kwargs)
+        return True

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
 from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
-from sb3_offppo.fast_policy import MlpPolicyKernels, with_fused_adam
+from sb3_offppo.fast_policy import FusedAdamStep, MlpPolicyKernels, with_fused_adam
 from sb3_offppo.fast_policy import clip_grad_norm_ as fast_clip_grad_norm_
 from sb3_offppo.objective import (
     TorchDistribution,
@@ -849,6 +849,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         parameters = list(self.policy.parameters())  # once, not a module walk per step
         # torch's, or the same ops without its grouping by device and dtype for an MlpPolicy (one of each).
         clip_grad_norm_ = fast_clip_grad_norm_ if kernels is not None else th.nn.utils.clip_grad_norm_
+        # A fused Adam's step as its kernel call (sb3_offppo/fast_policy.py), where it is exactly that.
+        adam_step = FusedAdamStep.for_optimizer(self.policy.optimizer) if kernels is not None else None
         # ent_coef = 0 (SB3's default and the paper's): the entropy term adds exact zeros to the loss and its
         # gradient, so it is computed for the log only, outside the graph (the same parameters bit for bit).
         entropy_in_graph = self.ent_coef != 0
@@ -937,7 +939,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 clip_grad_norm_(parameters, self.max_grad_norm)
-                self.policy.optimizer.step()
+                if adam_step is None or not adam_step.step():
+                    self.policy.optimizer.step()
+                    # The optimiser's state exists after its first step: from then on its kernel alone.
+                    adam_step = FusedAdamStep.for_optimizer(self.policy.optimizer) if kernels is not None else None
 
             # Per-minibatch approximate KL and clip fraction of this epoch (the minibatches seen, the one that
             # stopped it included), as SB3's PPO appends them at each step. PPO reports the last epoch's KL.

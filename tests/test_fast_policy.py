@@ -19,7 +19,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import obs_as_tensor
 
 from sb3_offppo import OffPolicyPPO
-from sb3_offppo.fast_policy import MlpPolicyKernels, clip_grad_norm_, with_fused_adam
+from sb3_offppo.fast_policy import FusedAdamStep, MlpPolicyKernels, clip_grad_norm_, with_fused_adam
 from sb3_offppo.objective import normalize_advantages, normalize_advantages_by_minibatch
 from sb3_offppo.offppo import minibatch_means
 
@@ -268,3 +268,83 @@ def test_minibatch_means_are_the_means_of_each_minibatch(batch_size: int, n: int
     values = th.randn(n, generator=th.Generator().manual_seed(0))
     expected = th.stack([values[s : s + batch_size].mean() for s in range(0, n, batch_size)])
     th.testing.assert_close(minibatch_means(values, batch_size), expected, rtol=0, atol=1e-7)
+
+
+def _adam(params: list[th.nn.Parameter], **kwargs) -> th.optim.Adam:
+    return th.optim.Adam(params, lr=3e-4, eps=1e-5, **kwargs)
+
+
+def test_fused_adam_step_is_the_optimisers_step_bit_for_bit() -> None:
+    generator = th.Generator().manual_seed(0)
+    shapes = ((64, 11), (64,), (3, 64), (3,))
+    params_a = [th.nn.Parameter(th.randn(shape, generator=generator)) for shape in shapes]
+    params_b = [th.nn.Parameter(p.detach().clone()) for p in params_a]
+    optimizer_a, optimizer_b = _adam(params_a, fused=True), _adam(params_b, fused=True)
+    assert FusedAdamStep.for_optimizer(optimizer_b) is None  # no state before the first step
+    step = None
+    for i in range(60):
+        for p, q in zip(params_a, params_b, strict=True):
+            p.grad = th.randn(p.shape, generator=generator)
+            q.grad = p.grad.clone()
+        optimizer_a.step()
+        if step is None:
+            optimizer_b.step()
+            step = FusedAdamStep.for_optimizer(optimizer_b)
+            assert step is not None
+        else:
+            assert step.step()
+        if i == 30:  # a new learning rate between updates (lr_adaptation, schedules): read when it is built
+            for optimizer in (optimizer_a, optimizer_b):
+                optimizer.param_groups[0]["lr"] = 1e-3
+            step = FusedAdamStep.for_optimizer(optimizer_b)
+    for p, q in zip(params_a, params_b, strict=True):
+        assert th.equal(p, q)
+    state_a, state_b = optimizer_a.state_dict()["state"], optimizer_b.state_dict()["state"]
+    for key in state_a:
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            assert th.equal(state_a[key][name], state_b[key][name])
+    # A parameter without a gradient: nothing done, the caller uses optimizer.step().
+    params_b[0].grad = None
+    assert step is not None and not step.step()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda ps: _adam(ps),  # not fused
+        lambda ps: _adam(ps, fused=True, amsgrad=True),
+        lambda ps: th.optim.AdamW(ps, fused=True),
+        lambda ps: th.optim.SGD(ps, lr=0.1),
+    ],
+    ids=["unfused", "amsgrad", "adamw", "sgd"],
+)
+def test_fused_adam_step_is_only_used_where_it_is_exactly_adams_step(make) -> None:
+    params = [th.nn.Parameter(th.randn(4))]
+    optimizer = make(params)
+    params[0].grad = th.ones(4)
+    optimizer.step()
+    assert FusedAdamStep.for_optimizer(optimizer) is None
+
+
+def test_fused_adam_step_steps_aside_for_optimiser_hooks() -> None:
+    params = [th.nn.Parameter(th.randn(4))]
+    optimizer = _adam(params, fused=True)
+    params[0].grad = th.ones(4)
+    optimizer.step()
+    assert FusedAdamStep.for_optimizer(optimizer) is not None
+    handle = optimizer.register_step_post_hook(lambda opt, args, kwargs: None)
+    assert FusedAdamStep.for_optimizer(optimizer) is None
+    handle.remove()
+    assert FusedAdamStep.for_optimizer(optimizer) is not None
+
+
+def test_learning_with_the_adam_kernel_call_matches_optimizer_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sb3_offppo.offppo as offppo_module
+
+    fast = _model("gaussian", sampling="all", buffer_size=192)
+    fast.learn(192)
+    monkeypatch.setattr(offppo_module.FusedAdamStep, "for_optimizer", classmethod(lambda cls, optimizer: None))
+    reference = _model("gaussian", sampling="all", buffer_size=192)
+    reference.learn(192)
+    for a, b in zip(fast.policy.parameters(), reference.policy.parameters(), strict=True):
+        assert th.equal(a, b)
