@@ -3,9 +3,11 @@
 The numbers are SB3's: every forward op is the one SB3 2.9.2 and torch 2.13 run (``F.linear`` for each
 ``nn.Linear``, the activation, ``DiagGaussianDistribution``'s ``ones_like(mean) * exp(log_std)`` scale and
 ``torch.distributions.Normal``'s ``log_prob``/``entropy`` formulas, in their order), so actions, ``log mu``,
-values, losses and gradients are bit for bit those of ``policy.get_distribution`` / ``policy.evaluate_actions``
-(tests/test_fast_policy.py checks it), and the random stream is the same (one ``normal_`` per step, as
-``Normal.rsample``). What it leaves out is overhead: module ``__call__`` dispatch, the distribution objects
+values, log-probabilities and their autograd gradients are bit for bit those of ``policy.get_distribution`` /
+``policy.evaluate_actions`` (tests/test_fast_policy.py checks it), and the random stream is the same (one
+``normal_`` per step, as ``Normal.rsample``). The one exception is by design: for a Gaussian policy the gradient
+steps take Eq. (12)'s loss as one node whose gradient is written out (:class:`GaussianSurrogateLoss`), equal to
+autograd's to rounding. What it leaves out is overhead: module ``__call__`` dispatch, the distribution objects
 and their argument validation (two host syncs per construction and one per ``log_prob``), and, when acting,
 autograd (``inference_mode``) and torch's per-op cost on tiny tensors (the Gaussian head runs in numpy, whose
 ``+ - * /`` are IEEE-rounded exactly as torch's).
@@ -29,6 +31,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from torch import nn
+
+from sb3_offppo.objective import clipped_surrogate
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 # The constant as float32 torch uses it with a float32 tensor (and numpy with a Python float, NEP 50).
@@ -177,6 +181,30 @@ class MlpPolicyKernels:
             return actions.cpu().numpy(), distribution.log_prob(actions).cpu().numpy()
 
     # ------------------------------------------------------------- gradients
+    def evaluate_with_policy_loss(
+        self,
+        obs: th.Tensor,
+        actions: th.Tensor,
+        old_log_prob: th.Tensor,
+        advantages: th.Tensor,
+        weights: th.Tensor,
+        clip_range: float,
+        entropy_with_grad: bool = True,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """Values, Eq. (12)'s policy loss (:class:`GaussianSurrogateLoss`), log-probabilities and entropy of a
+        Gaussian policy: :meth:`evaluate_actions` and ``-clipped_surrogate(...).mean()`` in one."""
+        policy = self.policy
+        features = self._features(obs)
+        values = F.linear(_forward(self.vf_layers, features), self.value_net.weight, self.value_net.bias)
+        mean = F.linear(_forward(self.pi_layers, features), self.action_net.weight, self.action_net.bias)
+        policy_loss, log_prob = GaussianSurrogateLoss.apply(
+            mean, policy.log_std, actions, old_log_prob, advantages, weights, clip_range
+        )
+        with th.set_grad_enabled(entropy_with_grad and th.is_grad_enabled()):
+            scale = th.ones_like(mean) * policy.log_std.exp()
+            entropy = sum_independent_dims(0.5 + 0.5 * math.log(2 * math.pi) + th.log(scale))
+        return values, policy_loss, log_prob, entropy
+
     def evaluate_actions(
         self, obs: th.Tensor, actions: th.Tensor, entropy_with_grad: bool = True
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
@@ -210,6 +238,61 @@ def with_fused_adam(policy_kwargs: dict, device: th.device) -> dict:
         return policy_kwargs
     # SB3's ActorCriticPolicy adds eps=1e-5 only when it gets no optimizer_kwargs: give it here.
     return {**policy_kwargs, "optimizer_kwargs": {"eps": 1e-5, "fused": True}}
+
+
+class GaussianSurrogateLoss(th.autograd.Function):
+    """Eq. (12)'s policy loss ``-mean(w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A))`` of a diagonal Gaussian
+    policy, from its mean and ``log_std``, as one autograd node with the gradient written out.
+
+    Forward: SB3's and torch's own ops in their order (``DiagGaussianDistribution``'s scale, ``Normal.log_prob``
+    summed over the action dims, then :func:`~sb3_offppo.objective.clipped_surrogate`), so the log-probabilities
+    and the loss are bit for bit those of ``evaluate_actions`` and the surrogate. Backward, instead of the ~20
+    nodes autograd records for them (tested against autograd, and with ``gradcheck`` in float64)::
+
+        dL/dlog_pi = -(1/n) w A ratio g,  g = 1 where ratio A < clip(ratio) A, [1 - eps <= ratio <= 1 + eps]
+                     where it is above, and the mean of both at a tie (torch.min's and clamp's own rules);
+        dlog_pi/dmean = (a - mean) / std^2,   dlog_pi/dlog_std = (a - mean)^2 / std^2 - 1 (summed over samples).
+
+    Returns the loss and the log-probabilities (which carry a gradient too, if a later term uses them).
+    """
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: th.autograd.function.FunctionCtx,
+        mean: th.Tensor,
+        log_std: th.Tensor,
+        actions: th.Tensor,
+        old_log_prob: th.Tensor,
+        advantages: th.Tensor,
+        weights: th.Tensor,
+        clip_range: float,
+    ) -> tuple[th.Tensor, th.Tensor]:
+        scale = th.ones_like(mean) * log_std.exp()
+        variance = scale**2
+        difference = actions - mean
+        log_prob = sum_independent_dims(-(difference**2) / (2 * variance) - scale.log() - LOG_SQRT_2PI)
+        loss = -clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range).mean()
+        ratio = th.exp(log_prob - old_log_prob)
+        unclipped, clipped = advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+        inside = ((ratio >= 1 - clip_range) & (ratio <= 1 + clip_range)).to(ratio.dtype)
+        share = th.where(unclipped < clipped, 1.0, th.where(unclipped > clipped, inside, 0.5 * (1 + inside)))
+        d_log_prob = -(weights * unclipped * share) / len(ratio)
+        ctx.save_for_backward(d_log_prob, difference, variance)
+        ctx.log_std_shape = log_std.shape  # type: ignore[attr-defined]
+        return loss, log_prob
+
+    @staticmethod
+    def backward(  # type: ignore[override]
+        ctx: th.autograd.function.FunctionCtx, grad_loss: th.Tensor, grad_log_prob: th.Tensor | None
+    ) -> tuple[th.Tensor, th.Tensor, None, None, None, None, None]:
+        d_log_prob, difference, variance = ctx.saved_tensors  # type: ignore[attr-defined]
+        upstream = d_log_prob * grad_loss
+        if grad_log_prob is not None:
+            upstream = upstream + grad_log_prob
+        upstream = upstream.unsqueeze(1)
+        d_mean = upstream * difference / variance
+        d_log_std = (upstream * (difference**2 / variance - 1)).sum(0).reshape(ctx.log_std_shape)  # type: ignore[attr-defined]
+        return d_mean, d_log_std, None, None, None, None, None
 
 
 def clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> None:

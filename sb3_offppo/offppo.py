@@ -854,6 +854,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # ent_coef = 0 (SB3's default and the paper's): the entropy term adds exact zeros to the loss and its
         # gradient, so it is computed for the log only, outside the graph (the same parameters bit for bit).
         entropy_in_graph = self.ent_coef != 0
+        # A diagonal Gaussian MlpPolicy: the policy loss as one node with its gradient written out.
+        gaussian_loss = kernels is not None and kernels.gaussian
         evaluate_actions = (
             functools.partial(kernels.evaluate_actions, entropy_with_grad=entropy_in_graph)
             if kernels is not None
@@ -886,19 +888,30 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             n_seen = 0
             for start in range(0, n_samples, self.batch_size):
                 minibatch = slice(start, start + self.batch_size)
-                values_pred, log_prob, entropy = evaluate_actions(
-                    self._index_obs(observations, minibatch),  # type: ignore[arg-type]
-                    actions[minibatch],
-                )
-                values_pred = values_pred.flatten()
                 minibatch_advantages = advantages[minibatch]
                 minibatch_weights = weights[minibatch]
-
-                # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-                surrogate = clipped_surrogate(
-                    log_prob, old_log_prob[minibatch], minibatch_advantages, minibatch_weights, clip_range
-                )
-                policy_loss = -surrogate.mean()
+                if gaussian_loss:
+                    # Eq. (12) with its gradient written out (fast_policy.GaussianSurrogateLoss).
+                    values_pred, policy_loss, log_prob, entropy = kernels.evaluate_with_policy_loss(  # type: ignore[union-attr]
+                        self._index_obs(observations, minibatch),  # type: ignore[arg-type]
+                        actions[minibatch],
+                        old_log_prob[minibatch],
+                        minibatch_advantages,
+                        minibatch_weights,
+                        clip_range,
+                        entropy_in_graph,
+                    )
+                else:
+                    values_pred, log_prob, entropy = evaluate_actions(
+                        self._index_obs(observations, minibatch),  # type: ignore[arg-type]
+                        actions[minibatch],
+                    )
+                    # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
+                    surrogate = clipped_surrogate(
+                        log_prob, old_log_prob[minibatch], minibatch_advantages, minibatch_weights, clip_range
+                    )
+                    policy_loss = -surrogate.mean()
+                values_pred = values_pred.flatten()
 
                 if clip_range_vf is None:
                     values_clipped = values_pred

@@ -1,9 +1,11 @@
 """Issue 28: the fast route through SB3's MlpPolicy (sb3_offppo/fast_policy.py) gives SB3's numbers.
 
 References are SB3's own methods (``policy.get_distribution``, ``policy.evaluate_actions``,
-``torch.nn.utils.clip_grad_norm_``) and OffPolicyPPO with the route switched off. The route runs the same ops
-in the same order, so on one machine the results are bit for bit equal (measured); the assertions allow 1e-6
-so that a BLAS that rounds a batch-1 ``mm`` differently from ``F.linear`` still passes.
+``torch.nn.utils.clip_grad_norm_``), autograd, and OffPolicyPPO with the route switched off. Acting and
+``evaluate_actions`` run the same ops in the same order, so on one machine they are bit for bit equal
+(measured); the assertions allow 1e-6 so that a BLAS that rounds a batch-1 ``mm`` differently from ``F.linear``
+still passes. The Gaussian policy loss's gradient is written out (``GaussianSurrogateLoss``): equal to autograd's
+to rounding.
 """
 
 import pathlib
@@ -19,8 +21,14 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import obs_as_tensor
 
 from sb3_offppo import OffPolicyPPO
-from sb3_offppo.fast_policy import FusedAdamStep, MlpPolicyKernels, clip_grad_norm_, with_fused_adam
-from sb3_offppo.objective import normalize_advantages, normalize_advantages_by_minibatch
+from sb3_offppo.fast_policy import (
+    FusedAdamStep,
+    GaussianSurrogateLoss,
+    MlpPolicyKernels,
+    clip_grad_norm_,
+    with_fused_adam,
+)
+from sb3_offppo.objective import clipped_surrogate, normalize_advantages, normalize_advantages_by_minibatch
 from sb3_offppo.offppo import minibatch_means
 
 TOL = dict(rtol=0, atol=1e-6)
@@ -134,8 +142,10 @@ def test_learning_with_the_fast_route_matches_learning_without_it(case: str, kwa
     )
     for a, b in zip(fast_model.policy.parameters(), reference.policy.parameters(), strict=True):
         th.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    # The Gaussian loss's gradient is written out (GaussianSurrogateLoss), so parameters differ by rounding; the
+    # KL estimates (differences of nearly equal terms) carry that at about 1e-4 of their size.
     for key in ("approx_kl", "clip_fraction", "policy_gradient_loss", "value_loss", "entropy_loss", "kl_pi_old_pi_new"):
-        assert fast_model.last_update_stats[key] == pytest.approx(reference.last_update_stats[key], rel=1e-4, abs=1e-7)
+        assert fast_model.last_update_stats[key] == pytest.approx(reference.last_update_stats[key], rel=1e-3, abs=1e-6)
 
 
 class _CustomPolicy(ActorCriticPolicy):
@@ -348,3 +358,57 @@ def test_learning_with_the_adam_kernel_call_matches_optimizer_step(monkeypatch: 
     reference.learn(192)
     for a, b in zip(fast.policy.parameters(), reference.policy.parameters(), strict=True):
         assert th.equal(a, b)
+
+
+def _autograd_reference(mean, log_std, actions, old_log_prob, advantages, weights, clip_range):
+    """The same loss through torch's Normal and clipped_surrogate, differentiated by autograd."""
+    distribution = th.distributions.Normal(mean, th.ones_like(mean) * log_std.exp())
+    log_prob = distribution.log_prob(actions).sum(dim=1)
+    return -clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range).mean(), log_prob
+
+
+def _surrogate_inputs(n: int, dtype: th.dtype, seed: int, ties: bool = False):
+    generator = th.Generator().manual_seed(seed)
+    mean = th.randn(n, 3, generator=generator, dtype=dtype, requires_grad=True)
+    log_std = (0.3 * th.randn(3, generator=generator, dtype=dtype)).requires_grad_()
+    actions = th.randn(n, 3, generator=generator, dtype=dtype)
+    with th.no_grad():
+        log_prob = th.distributions.Normal(mean, log_std.exp()).log_prob(actions).sum(1)
+    # ratios spread over both sides of the clip range (and exactly 1 with ties: inside, where both terms tie).
+    old_log_prob = log_prob if ties else log_prob + 0.4 * th.randn(n, generator=generator, dtype=dtype)
+    advantages = th.randn(n, generator=generator, dtype=dtype)
+    if ties:
+        advantages[::4] = 0.0
+    weights = th.rand(n, generator=generator, dtype=dtype) * 2
+    return mean, log_std, actions, old_log_prob, advantages, weights
+
+
+@pytest.mark.parametrize("ties", [False, True])
+def test_gaussian_surrogate_loss_matches_autograd_of_normal_and_clipped_surrogate(ties: bool) -> None:
+    for seed in range(5):
+        inputs = _surrogate_inputs(64, th.float32, seed, ties)
+        loss, log_prob = GaussianSurrogateLoss.apply(*inputs, 0.2)
+        expected_loss, expected_log_prob = _autograd_reference(*inputs, 0.2)
+        # The forward is SB3's ops: the same numbers.
+        assert th.equal(loss, expected_loss) and th.equal(log_prob, expected_log_prob)
+        grads = th.autograd.grad(loss, inputs[:2], retain_graph=True)
+        expected = th.autograd.grad(expected_loss, inputs[:2], retain_graph=True)
+        for a, b in zip(grads, expected, strict=True):
+            th.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+        # Gradients through the returned log-probabilities as well (a later term that uses them).
+        mixed = th.autograd.grad(loss + 0.3 * log_prob.square().mean(), inputs[:2])
+        mixed_expected = th.autograd.grad(expected_loss + 0.3 * expected_log_prob.square().mean(), inputs[:2])
+        for a, b in zip(mixed, mixed_expected, strict=True):
+            th.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+
+
+def test_gaussian_surrogate_loss_passes_gradcheck() -> None:
+    mean, log_std, actions, old_log_prob, advantages, weights = _surrogate_inputs(12, th.float64, 0)
+    # No ratio within rounding of a clip bound, where the loss has a kink and finite differences disagree.
+    ratio = th.exp(th.distributions.Normal(mean, log_std.exp()).log_prob(actions).sum(1) - old_log_prob).detach()
+    assert ((ratio - 0.8).abs() > 1e-3).all() and ((ratio - 1.2).abs() > 1e-3).all()
+
+    def function(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        return GaussianSurrogateLoss.apply(mean, log_std, actions, old_log_prob, advantages, weights, 0.2)
+
+    assert th.autograd.gradcheck(function, (mean, log_std))

@@ -581,7 +581,10 @@ def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch
         seen.append((log_prob.detach().clone(), old_log_prob.clone(), weights.clone()))
         return original(log_prob, old_log_prob, advantages, weights, clip)
 
+    import sb3_offppo.fast_policy as fast_policy_module
+
     monkeypatch.setattr(offppo_module, "clipped_surrogate", recording)
+    monkeypatch.setattr(fast_policy_module, "clipped_surrogate", recording)  # the Gaussian route's forward
     model = OffPolicyPPO(
         "MlpPolicy", "Pendulum-v1", buffer_size=64, n_steps=32, batch_size=12, n_epochs=3, sampling="all", seed=0
     )
