@@ -267,6 +267,7 @@ class GaussianSurrogateLoss(th.autograd.Function):
         weights: th.Tensor,
         clip_range: float,
     ) -> tuple[th.Tensor, th.Tensor]:
+        """The loss and ``log pi(a|s)``; saves ``dL/dlog_pi``, ``a - mean`` and ``std^2`` for the backward."""
         scale = th.ones_like(mean) * log_std.exp()
         variance = scale**2
         difference = actions - mean
@@ -285,6 +286,7 @@ class GaussianSurrogateLoss(th.autograd.Function):
     def backward(  # type: ignore[override]
         ctx: th.autograd.function.FunctionCtx, grad_loss: th.Tensor, grad_log_prob: th.Tensor | None
     ) -> tuple[th.Tensor, th.Tensor, None, None, None, None, None]:
+        """Gradients for ``mean`` and ``log_std`` (the other inputs take none)."""
         d_log_prob, difference, variance = ctx.saved_tensors  # type: ignore[attr-defined]
         upstream = d_log_prob * grad_loss
         if grad_log_prob is not None:
