@@ -5,9 +5,9 @@ The numbers are SB3's: every forward op is the one SB3 2.9.2 and torch 2.13 run 
 ``torch.distributions.Normal``'s ``log_prob``/``entropy`` formulas, in their order), so actions, ``log mu``,
 values, log-probabilities and their autograd gradients are bit for bit those of ``policy.get_distribution`` /
 ``policy.evaluate_actions`` (tests/test_fast_policy.py checks it), and the random stream is the same (one
-``normal_`` per step, as ``Normal.rsample``). The one exception is by design: for a Gaussian policy the gradient
-steps take Eq. (12)'s loss as one node whose gradient is written out (:class:`GaussianSurrogateLoss`), equal to
-autograd's to rounding. What it leaves out is overhead: module ``__call__`` dispatch, the distribution objects
+``normal_`` per step, as ``Normal.rsample``). The one exception is by design: for a Gaussian policy a gradient
+step's backward is written out (:meth:`MlpPolicyKernels.losses_and_gradients`: the losses are SB3's, the gradient
+equals autograd's to rounding). What it leaves out is overhead: module ``__call__`` dispatch, the distribution objects
 and their argument validation (two host syncs per construction and one per ``log_prob``), and, when acting,
 autograd (``inference_mode``) and torch's per-op cost on tiny tensors (the Gaussian head runs in numpy, whose
 ``+ - * /`` are IEEE-rounded exactly as torch's).
@@ -21,6 +21,7 @@ head on the fast latent features.
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import torch as th
@@ -32,23 +33,40 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
 from torch import nn
 
-from sb3_offppo.objective import clipped_surrogate
-
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 # The constant as float32 torch uses it with a float32 tensor (and numpy with a Python float, NEP 50).
 _LOG_SQRT_2PI_F32 = np.float32(LOG_SQRT_2PI)
 _ACTIVATIONS = {nn.Tanh: th.tanh, nn.ReLU: th.relu}
 _ACTIVATIONS_INPLACE = {th.tanh: th.tanh_, th.relu: th.relu_}
 
+# torch's own backward of each activation from its output: what autograd runs for it.
+_ACTIVATION_BACKWARD = {
+    th.tanh: th.ops.aten.tanh_backward.default,
+    th.relu: lambda grad, output: th.ops.aten.threshold_backward.default(grad, output, 0),
+}
+
 
 def _has_hooks(module: nn.Module) -> bool:
-    return any(m._forward_hooks or m._forward_pre_hooks for m in module.modules())
+    # Module hooks, forward and backward: either needs the module to be called.
+    return any(
+        m._forward_hooks or m._forward_pre_hooks or m._backward_hooks or m._backward_pre_hooks for m in module.modules()
+    )
 
 
 def _global_hooks() -> bool:
     from torch.nn.modules import module as module_globals
 
-    return bool(module_globals._global_forward_hooks or module_globals._global_forward_pre_hooks)
+    return bool(
+        module_globals._global_forward_hooks
+        or module_globals._global_forward_pre_hooks
+        or module_globals._global_backward_hooks
+        or module_globals._global_backward_pre_hooks
+    )
+
+
+def _has_gradient_hooks(parameters: list[nn.Parameter]) -> bool:
+    # Tensor hooks on a parameter's gradient: autograd calls them, a written-out backward would not.
+    return any(param._backward_hooks or getattr(param, "_post_accumulate_grad_hooks", None) for param in parameters)
 
 
 def _mlp_layers(sequential: nn.Module) -> list | None:
@@ -112,7 +130,8 @@ class MlpPolicyKernels:
         return cls(policy, pi_layers, vf_layers)
 
     def usable(self) -> bool:
-        """Checked per rollout and per update: a hook registered since would not be called on this route."""
+        """Checked per rollout and per update: a module hook (forward or backward, on the policy's modules or
+        global) registered since would not be called on this route."""
         return not (_has_hooks(self.policy) or _global_hooks())
 
     @staticmethod
@@ -181,29 +200,128 @@ class MlpPolicyKernels:
             return actions.cpu().numpy(), distribution.log_prob(actions).cpu().numpy()
 
     # ------------------------------------------------------------- gradients
-    def evaluate_with_policy_loss(
+    def prepare_gradient_steps(self, parameters: list[nn.Parameter]) -> bool:
+        """Once per update, before :meth:`losses_and_gradients`: the layers' transposed weight views (they follow
+        the optimiser's in-place steps) and a ``.grad`` tensor for every parameter, which each step overwrites.
+        ``False`` (use autograd) unless the policy is Gaussian, its parameters are exactly the ones this
+        backward writes, all trainable (a frozen layer must keep no gradient), and no gradient hook is registered on
+        a parameter (autograd would call it, this backward would not; module hooks switch the whole route off)."""
+        if not self.gaussian:
+            return False
+        policy = self.policy
+        self._pi_train = self._training_layers(self.pi_layers, self.action_net)
+        self._vf_train = self._training_layers(self.vf_layers, self.value_net)
+        written = [param for layers in (self._pi_train, self._vf_train) for layer in layers for param in layer[:2]]
+        written.append(policy.log_std)
+        if {id(param) for param in written} != {id(param) for param in parameters} or len(written) != len(parameters):
+            return False
+        if not all(param.requires_grad for param in parameters):
+            return False
+        if _has_gradient_hooks(parameters):
+            return False
+        for param in parameters:
+            if param.grad is None:
+                param.grad = th.zeros_like(param)
+        return True
+
+    @staticmethod
+    def _training_layers(layers: list, head: nn.Linear) -> list:
+        # (weight, bias, weight.t(), in-place activation, its backward): the hidden layers, then the head.
+        rows = [
+            (
+                linear.weight,
+                linear.bias,
+                linear.weight.t(),
+                _ACTIVATIONS_INPLACE.get(activation),
+                _ACTIVATION_BACKWARD.get(activation),
+            )
+            for linear, activation in layers
+        ]
+        return [*rows, (head.weight, head.bias, head.weight.t(), None, None)]
+
+    @staticmethod
+    def _mlp_forward(layers: list, features: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
+        """``_forward`` plus the head (``F.linear``'s own ``addmm``, so the same values), keeping each layer's
+        input; an activation runs in place, its output being what its backward needs."""
+        inputs = []
+        hidden = features
+        for _, bias, weight_t, activation_, _ in layers:
+            inputs.append(hidden)
+            hidden = th.addmm(bias, hidden, weight_t)
+            if activation_ is not None:
+                activation_(hidden)
+        return inputs, hidden
+
+    @staticmethod
+    def _mlp_backward(layers: list, inputs: list[th.Tensor], d_output: th.Tensor) -> None:
+        """Backpropagate ``dL/d(output)`` through :meth:`_mlp_forward`'s layers into the parameters' ``.grad``
+        (overwritten): per layer ``dW = dZ^T X``, ``db = sum(dZ)``, ``dX = dZ W``, and the activation's backward
+        (torch's own ``tanh_backward``/``threshold_backward``, from the layer's output)."""
+        d_z = d_output
+        for index in range(len(layers) - 1, -1, -1):
+            weight, bias = layers[index][:2]
+            th.mm(d_z.t(), inputs[index], out=weight.grad)
+            th.sum(d_z, 0, out=bias.grad)
+            if index == 0:
+                break
+            d_z = th.mm(d_z, weight)
+            # The activation of layer index - 1 produced inputs[index].
+            previous_backward = layers[index - 1][4]
+            if previous_backward is not None:
+                d_z = previous_backward(d_z, inputs[index])
+
+    def losses_and_gradients(
         self,
         obs: th.Tensor,
         actions: th.Tensor,
         old_log_prob: th.Tensor,
         advantages: th.Tensor,
         weights: th.Tensor,
+        returns: th.Tensor,
+        old_values: th.Tensor,
         clip_range: float,
-        entropy_with_grad: bool = True,
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """Values, Eq. (12)'s policy loss (:class:`GaussianSurrogateLoss`), log-probabilities and entropy of a
-        Gaussian policy: :meth:`evaluate_actions` and ``-clipped_surrogate(...).mean()`` in one."""
-        policy = self.policy
-        features = self._features(obs)
-        values = F.linear(_forward(self.vf_layers, features), self.value_net.weight, self.value_net.bias)
-        mean = F.linear(_forward(self.pi_layers, features), self.action_net.weight, self.action_net.bias)
-        policy_loss, log_prob = GaussianSurrogateLoss.apply(
-            mean, policy.log_std, actions, old_log_prob, advantages, weights, clip_range
-        )
-        with th.set_grad_enabled(entropy_with_grad and th.is_grad_enabled()):
-            scale = th.ones_like(mean) * policy.log_std.exp()
-            entropy = sum_independent_dims(0.5 + 0.5 * math.log(2 * math.pi) + th.log(scale))
-        return values, policy_loss, log_prob, entropy
+        clip_range_vf: float | None,
+        vf_coef: float,
+        ent_coef: float,
+    ) -> "MinibatchLosses":
+        """One minibatch of a Gaussian policy: the losses OffPolicyPPO's gradient step logs, and the gradient of
+        ``policy_loss + ent_coef * entropy_loss + vf_coef * value_loss`` written into every parameter's ``.grad``,
+        by backpropagation written out instead of autograd (call :meth:`prepare_gradient_steps` first).
+
+        The forward is SB3's ops (``F.linear``'s ``addmm``, :func:`gaussian_surrogate`, ``F.mse_loss``), so the
+        losses and log-probabilities are those of ``evaluate_actions`` and ``clipped_surrogate``; the gradient
+        equals autograd's to rounding (tests/test_fast_policy.py). The value clip's gradient passes where
+        ``-clip_range_vf <= V - V_old <= clip_range_vf`` (clamp's inclusive bounds)."""
+        log_std = self.policy.log_std
+        with th.no_grad():
+            features = self._features(obs)
+            pi_inputs, mean = self._mlp_forward(self._pi_train, features)
+            vf_inputs, values = self._mlp_forward(self._vf_train, features)
+            values = values.flatten()
+            surrogate = gaussian_surrogate(mean, log_std, actions, old_log_prob, advantages, weights, clip_range)
+            d_mean, d_log_std = gaussian_surrogate_backward(surrogate)
+
+            if clip_range_vf is None:
+                values_clipped = values
+            else:
+                change = values - old_values
+                values_clipped = old_values + th.clamp(change, -clip_range_vf, clip_range_vf)
+            value_loss = F.mse_loss(returns, values_clipped)
+            d_values = (values_clipped - returns) * (2 * vf_coef / len(values))
+            if clip_range_vf is not None:
+                d_values = d_values * ((change >= -clip_range_vf) & (change <= clip_range_vf))
+
+            # Every row has the same entropy (the std is state-independent): sum_d 0.5 + 0.5 log(2 pi) + log(std).
+            entropy_loss = -(0.5 + 0.5 * math.log(2 * math.pi) + surrogate.log_scale).sum()
+            if ent_coef != 0:
+                loss = surrogate.loss + ent_coef * entropy_loss + vf_coef * value_loss
+                d_log_std = d_log_std - ent_coef  # d(-entropy)/dlog_std = -1 per dimension
+            else:
+                loss = surrogate.loss + vf_coef * value_loss
+            log_std.grad.copy_(d_log_std)  # type: ignore[union-attr]
+            self._mlp_backward(self._pi_train, pi_inputs, d_mean)
+            self._mlp_backward(self._vf_train, vf_inputs, d_values.unsqueeze(1))
+        return MinibatchLosses(surrogate.loss, value_loss, entropy_loss, surrogate.log_prob, loss)
 
     def evaluate_actions(
         self, obs: th.Tensor, actions: th.Tensor, entropy_with_grad: bool = True
@@ -240,61 +358,77 @@ def with_fused_adam(policy_kwargs: dict, device: th.device) -> dict:
     return {**policy_kwargs, "optimizer_kwargs": {"eps": 1e-5, "fused": True}}
 
 
-class GaussianSurrogateLoss(th.autograd.Function):
+class MinibatchLosses(NamedTuple):
+    """What one gradient step logs: the three losses, the log-probabilities and their weighted sum."""
+
+    policy_loss: th.Tensor
+    value_loss: th.Tensor
+    entropy_loss: th.Tensor
+    log_prob: th.Tensor
+    loss: th.Tensor
+
+
+class GaussianSurrogate(NamedTuple):
+    """:func:`gaussian_surrogate`'s loss and log-probabilities, and what :func:`gaussian_surrogate_backward` needs."""
+
+    loss: th.Tensor
+    log_prob: th.Tensor
+    log_scale: th.Tensor
+    d_log_prob: th.Tensor
+    difference: th.Tensor
+    variance: th.Tensor
+
+
+def gaussian_surrogate(
+    mean: th.Tensor,
+    log_std: th.Tensor,
+    actions: th.Tensor,
+    old_log_prob: th.Tensor,
+    advantages: th.Tensor,
+    weights: th.Tensor,
+    clip_range: float,
+) -> GaussianSurrogate:
     """Eq. (12)'s policy loss ``-mean(w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A))`` of a diagonal Gaussian
-    policy, from its mean and ``log_std``, as one autograd node with the gradient written out.
+    policy from its mean ``[n, d]`` and ``log_std`` ``[d]``, with the log-probabilities, and ``dL/dlog_pi``::
 
-    Forward: SB3's and torch's own ops in their order (``DiagGaussianDistribution``'s scale, ``Normal.log_prob``
-    summed over the action dims, then :func:`~sb3_offppo.objective.clipped_surrogate`), so the log-probabilities
-    and the loss are bit for bit those of ``evaluate_actions`` and the surrogate. Backward, instead of the ~20
-    nodes autograd records for them (tested against autograd, and with ``gradcheck`` in float64)::
+        dL/dlog_pi = -(1/n) w A ratio [ratio A <= clip(ratio) A]
 
-        dL/dlog_pi = -(1/n) w A ratio g,  g = 1 where ratio A < clip(ratio) A, [1 - eps <= ratio <= 1 + eps]
-                     where it is above, and the mean of both at a tie (torch.min's and clamp's own rules);
+    The indicator is torch's own gradient of ``min`` and ``clamp``: where the ratio is inside the bounds (``clamp``'s
+    are inclusive) the two terms are equal and each gets half of a gradient that is 1 in total; outside, the
+    unclipped term is the minimum or the gradient is 0; a tie outside the bounds needs ``A = 0``, where it is 0.
+
+    The values are SB3's and torch's: ``DiagGaussianDistribution``'s scale ``ones_like(mean) * exp(log_std)``
+    has the same value in every row, so its square and log are taken once per dimension (the same numbers),
+    then ``Normal.log_prob`` summed over the dimensions and :func:`~sb3_offppo.objective.clipped_surrogate`'s ops
+    in its order: the loss and log-probabilities are bit for bit those of ``evaluate_actions`` and the
+    surrogate (tests/test_fast_policy.py)."""
+    scale = log_std.exp()
+    variance = scale**2
+    log_scale = scale.log()
+    difference = actions - mean
+    log_prob = sum_independent_dims(-(difference**2) / (2 * variance) - log_scale - LOG_SQRT_2PI)
+    # clipped_surrogate, op for op, keeping its terms for the gradient.
+    ratio = th.exp(log_prob - old_log_prob)
+    unclipped = advantages * ratio
+    clipped = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+    loss = -(weights * th.min(unclipped, clipped)).mean()
+    d_log_prob = th.where(unclipped <= clipped, unclipped, 0.0) * weights * (-1 / len(ratio))
+    return GaussianSurrogate(loss, log_prob, log_scale, d_log_prob, difference, variance)
+
+
+def gaussian_surrogate_backward(
+    surrogate: GaussianSurrogate, grad_log_prob: th.Tensor | None = None
+) -> tuple[th.Tensor, th.Tensor]:
+    """``dL/dmean`` ``[n, d]`` and ``dL/dlog_std`` ``[d]`` of :func:`gaussian_surrogate`'s loss (plus
+    ``grad_log_prob``, the gradient of a later term through the log-probabilities, if given)::
+
         dlog_pi/dmean = (a - mean) / std^2,   dlog_pi/dlog_std = (a - mean)^2 / std^2 - 1 (summed over samples).
-
-    Returns the loss and the log-probabilities (which carry a gradient too, if a later term uses them).
     """
-
-    @staticmethod
-    def forward(  # type: ignore[override]
-        ctx: th.autograd.function.FunctionCtx,
-        mean: th.Tensor,
-        log_std: th.Tensor,
-        actions: th.Tensor,
-        old_log_prob: th.Tensor,
-        advantages: th.Tensor,
-        weights: th.Tensor,
-        clip_range: float,
-    ) -> tuple[th.Tensor, th.Tensor]:
-        """The loss and ``log pi(a|s)``; saves ``dL/dlog_pi``, ``a - mean`` and ``std^2`` for the backward."""
-        scale = th.ones_like(mean) * log_std.exp()
-        variance = scale**2
-        difference = actions - mean
-        log_prob = sum_independent_dims(-(difference**2) / (2 * variance) - scale.log() - LOG_SQRT_2PI)
-        loss = -clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range).mean()
-        ratio = th.exp(log_prob - old_log_prob)
-        unclipped, clipped = advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
-        inside = ((ratio >= 1 - clip_range) & (ratio <= 1 + clip_range)).to(ratio.dtype)
-        share = th.where(unclipped < clipped, 1.0, th.where(unclipped > clipped, inside, 0.5 * (1 + inside)))
-        d_log_prob = -(weights * unclipped * share) / len(ratio)
-        ctx.save_for_backward(d_log_prob, difference, variance)
-        ctx.log_std_shape = log_std.shape  # type: ignore[attr-defined]
-        return loss, log_prob
-
-    @staticmethod
-    def backward(  # type: ignore[override]
-        ctx: th.autograd.function.FunctionCtx, grad_loss: th.Tensor, grad_log_prob: th.Tensor | None
-    ) -> tuple[th.Tensor, th.Tensor, None, None, None, None, None]:
-        """Gradients for ``mean`` and ``log_std`` (the other inputs take none)."""
-        d_log_prob, difference, variance = ctx.saved_tensors  # type: ignore[attr-defined]
-        upstream = d_log_prob * grad_loss
-        if grad_log_prob is not None:
-            upstream = upstream + grad_log_prob
-        upstream = upstream.unsqueeze(1)
-        d_mean = upstream * difference / variance
-        d_log_std = (upstream * (difference**2 / variance - 1)).sum(0).reshape(ctx.log_std_shape)  # type: ignore[attr-defined]
-        return d_mean, d_log_std, None, None, None, None, None
+    upstream = surrogate.d_log_prob if grad_log_prob is None else surrogate.d_log_prob + grad_log_prob
+    upstream = upstream.unsqueeze(1)
+    scaled = upstream * surrogate.difference / surrogate.variance
+    d_log_std = (scaled * surrogate.difference - upstream).sum(0)
+    return scaled, d_log_std
 
 
 def clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> None:

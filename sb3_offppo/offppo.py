@@ -854,8 +854,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # ent_coef = 0 (SB3's default and the paper's): the entropy term adds exact zeros to the loss and its
         # gradient, so it is computed for the log only, outside the graph (the same parameters bit for bit).
         entropy_in_graph = self.ent_coef != 0
-        # A diagonal Gaussian MlpPolicy: the policy loss as one node with its gradient written out.
-        gaussian_loss = kernels is not None and kernels.gaussian
+        # A diagonal Gaussian MlpPolicy: the losses and their gradient with the backward written out, no autograd.
+        written_out = kernels is not None and kernels.prepare_gradient_steps(parameters)
         evaluate_actions = (
             functools.partial(kernels.evaluate_actions, entropy_with_grad=entropy_in_graph)
             if kernels is not None
@@ -890,47 +890,35 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 minibatch = slice(start, start + self.batch_size)
                 minibatch_advantages = advantages[minibatch]
                 minibatch_weights = weights[minibatch]
-                if gaussian_loss:
-                    # Eq. (12) with its gradient written out (fast_policy.GaussianSurrogateLoss).
-                    values_pred, policy_loss, log_prob, entropy = kernels.evaluate_with_policy_loss(  # type: ignore[union-attr]
+                if written_out:
+                    step = kernels.losses_and_gradients(  # type: ignore[union-attr]
                         self._index_obs(observations, minibatch),  # type: ignore[arg-type]
                         actions[minibatch],
                         old_log_prob[minibatch],
                         minibatch_advantages,
                         minibatch_weights,
+                        returns[minibatch],
+                        old_values[minibatch],
                         clip_range,
-                        entropy_in_graph,
+                        clip_range_vf,
+                        self.vf_coef,
+                        self.ent_coef,
                     )
+                    policy_loss, value_loss, entropy_loss, log_prob, loss = step
                 else:
-                    values_pred, log_prob, entropy = evaluate_actions(
+                    policy_loss, value_loss, entropy_loss, log_prob, loss = self._minibatch_losses(
+                        evaluate_actions,
                         self._index_obs(observations, minibatch),  # type: ignore[arg-type]
                         actions[minibatch],
+                        old_log_prob[minibatch],
+                        minibatch_advantages,
+                        minibatch_weights,
+                        returns[minibatch],
+                        old_values[minibatch],
+                        clip_range,
+                        clip_range_vf,
+                        entropy_in_graph,
                     )
-                    # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-                    surrogate = clipped_surrogate(
-                        log_prob, old_log_prob[minibatch], minibatch_advantages, minibatch_weights, clip_range
-                    )
-                    policy_loss = -surrogate.mean()
-                values_pred = values_pred.flatten()
-
-                if clip_range_vf is None:
-                    values_clipped = values_pred
-                else:
-                    # Clip the difference to the values at the start of the update, as PPO does.
-                    minibatch_old_values = old_values[minibatch]
-                    values_clipped = minibatch_old_values + th.clamp(
-                        values_pred - minibatch_old_values, -clip_range_vf, clip_range_vf
-                    )
-                # Regress V_w(s) on the V-trace targets (MSE).
-                value_loss = F.mse_loss(returns[minibatch], values_clipped)
-
-                # Entropy loss favours exploration; approximate it when no analytical form exists.
-                entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
-
-                if entropy_in_graph:
-                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-                else:
-                    loss = policy_loss + self.vf_coef * value_loss
 
                 losses["policy_gradient_loss"].append(policy_loss.detach())
                 losses["value_loss"].append(value_loss.detach())
@@ -949,8 +937,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                             print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl.item():.2f}")
                         break
 
-                self.policy.optimizer.zero_grad()
-                loss.backward()
+                if not written_out:
+                    self.policy.optimizer.zero_grad()
+                    loss.backward()
                 clip_grad_norm_(parameters, self.max_grad_norm)
                 if adam_step is None or not adam_step.step():
                     self.policy.optimizer.step()
@@ -971,6 +960,43 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             if not continue_training:
                 break
         return losses, loss
+
+    def _minibatch_losses(
+        self,
+        evaluate_actions: Any,
+        observations: Observation,
+        actions: th.Tensor,
+        old_log_prob: th.Tensor,
+        advantages: th.Tensor,
+        weights: th.Tensor,
+        returns: th.Tensor,
+        old_values: th.Tensor,
+        clip_range: float,
+        clip_range_vf: float | None,
+        entropy_in_graph: bool,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """One minibatch's policy, value and entropy losses, ``log pi`` and the loss to backpropagate with autograd,
+        as SB3 2.9.2 ``PPO.train``'s step computes them; what differs: the surrogate carries ``w`` (Eq. 12) and the
+        value targets are V-trace's. The route for policies that ``MlpPolicyKernels.losses_and_gradients`` does
+        not cover."""
+        values_pred, log_prob, entropy = evaluate_actions(observations, actions)
+        # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
+        policy_loss = -clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range).mean()
+        values_pred = values_pred.flatten()
+        if clip_range_vf is None:
+            values_clipped = values_pred
+        else:
+            # Clip the difference to the values at the start of the update, as PPO does.
+            values_clipped = old_values + th.clamp(values_pred - old_values, -clip_range_vf, clip_range_vf)
+        # Regress V_w(s) on the V-trace targets (MSE).
+        value_loss = F.mse_loss(returns, values_clipped)
+        # Entropy loss favours exploration; approximate it when no analytical form exists.
+        entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
+        if entropy_in_graph:
+            loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        else:
+            loss = policy_loss + self.vf_coef * value_loss
+        return policy_loss, value_loss, entropy_loss, log_prob, loss
 
     def _log_update(
         self,

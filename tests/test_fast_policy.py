@@ -4,8 +4,8 @@ References are SB3's own methods (``policy.get_distribution``, ``policy.evaluate
 ``torch.nn.utils.clip_grad_norm_``), autograd, and OffPolicyPPO with the route switched off. Acting and
 ``evaluate_actions`` run the same ops in the same order, so on one machine they are bit for bit equal
 (measured); the assertions allow 1e-6 so that a BLAS that rounds a batch-1 ``mm`` differently from ``F.linear``
-still passes. The Gaussian policy loss's gradient is written out (``GaussianSurrogateLoss``): equal to autograd's
-to rounding.
+still passes. A Gaussian policy's gradient steps backpropagate by hand (``losses_and_gradients``): the losses are
+autograd route's, the gradients equal to rounding.
 """
 
 import pathlib
@@ -23,9 +23,10 @@ from stable_baselines3.common.utils import obs_as_tensor
 from sb3_offppo import OffPolicyPPO
 from sb3_offppo.fast_policy import (
     FusedAdamStep,
-    GaussianSurrogateLoss,
     MlpPolicyKernels,
     clip_grad_norm_,
+    gaussian_surrogate,
+    gaussian_surrogate_backward,
     with_fused_adam,
 )
 from sb3_offppo.objective import clipped_surrogate, normalize_advantages, normalize_advantages_by_minibatch
@@ -142,7 +143,7 @@ def test_learning_with_the_fast_route_matches_learning_without_it(case: str, kwa
     )
     for a, b in zip(fast_model.policy.parameters(), reference.policy.parameters(), strict=True):
         th.testing.assert_close(a, b, rtol=0, atol=1e-5)
-    # The Gaussian loss's gradient is written out (GaussianSurrogateLoss), so parameters differ by rounding; the
+    # A Gaussian policy's backward is written out (losses_and_gradients), so parameters differ by rounding; the
     # KL estimates (differences of nearly equal terms) carry that at about 1e-4 of their size.
     for key in ("approx_kl", "clip_fraction", "policy_gradient_loss", "value_loss", "entropy_loss", "kl_pi_old_pi_new"):
         assert fast_model.last_update_stats[key] == pytest.approx(reference.last_update_stats[key], rel=1e-3, abs=1e-6)
@@ -384,31 +385,133 @@ def _surrogate_inputs(n: int, dtype: th.dtype, seed: int, ties: bool = False):
 
 
 @pytest.mark.parametrize("ties", [False, True])
-def test_gaussian_surrogate_loss_matches_autograd_of_normal_and_clipped_surrogate(ties: bool) -> None:
+def test_gaussian_surrogate_matches_autograd_of_normal_and_clipped_surrogate(ties: bool) -> None:
     for seed in range(5):
         inputs = _surrogate_inputs(64, th.float32, seed, ties)
-        loss, log_prob = GaussianSurrogateLoss.apply(*inputs, 0.2)
+        surrogate = gaussian_surrogate(*(x.detach() for x in inputs), 0.2)
         expected_loss, expected_log_prob = _autograd_reference(*inputs, 0.2)
         # The forward is SB3's ops: the same numbers.
-        assert th.equal(loss, expected_loss) and th.equal(log_prob, expected_log_prob)
-        grads = th.autograd.grad(loss, inputs[:2], retain_graph=True)
+        assert th.equal(surrogate.loss, expected_loss) and th.equal(surrogate.log_prob, expected_log_prob)
+        grads = gaussian_surrogate_backward(surrogate)
         expected = th.autograd.grad(expected_loss, inputs[:2], retain_graph=True)
         for a, b in zip(grads, expected, strict=True):
             th.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
-        # Gradients through the returned log-probabilities as well (a later term that uses them).
-        mixed = th.autograd.grad(loss + 0.3 * log_prob.square().mean(), inputs[:2])
+        # With the gradient of a later term through the log-probabilities as well.
+        extra = 0.6 * expected_log_prob.detach() / len(expected_log_prob)  # d(0.3 mean(log_prob^2))/dlog_prob
+        mixed = gaussian_surrogate_backward(surrogate, extra)
         mixed_expected = th.autograd.grad(expected_loss + 0.3 * expected_log_prob.square().mean(), inputs[:2])
         for a, b in zip(mixed, mixed_expected, strict=True):
             th.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
 
 
-def test_gaussian_surrogate_loss_passes_gradcheck() -> None:
+class _WrittenOutSurrogate(th.autograd.Function):
+    """The written-out gradient as an autograd node, so that ``gradcheck`` can compare it with finite differences."""
+
+    @staticmethod
+    def forward(ctx, mean, log_std, actions, old_log_prob, advantages, weights):  # type: ignore[no-untyped-def]
+        surrogate = gaussian_surrogate(mean, log_std, actions, old_log_prob, advantages, weights, 0.2)
+        ctx.surrogate = surrogate
+        return surrogate.loss
+
+    @staticmethod
+    def backward(ctx, grad_loss):  # type: ignore[no-untyped-def]
+        d_mean, d_log_std = gaussian_surrogate_backward(ctx.surrogate)
+        return d_mean * grad_loss, d_log_std * grad_loss, None, None, None, None
+
+
+def test_gaussian_surrogate_backward_passes_gradcheck() -> None:
     mean, log_std, actions, old_log_prob, advantages, weights = _surrogate_inputs(12, th.float64, 0)
     # No ratio within rounding of a clip bound, where the loss has a kink and finite differences disagree.
     ratio = th.exp(th.distributions.Normal(mean, log_std.exp()).log_prob(actions).sum(1) - old_log_prob).detach()
     assert ((ratio - 0.8).abs() > 1e-3).all() and ((ratio - 1.2).abs() > 1e-3).all()
+    assert ((ratio < 0.8) | (ratio > 1.2)).any() and ((ratio > 0.8) & (ratio < 1.2)).any()  # both sides of the clip
 
-    def function(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        return GaussianSurrogateLoss.apply(mean, log_std, actions, old_log_prob, advantages, weights, 0.2)
+    def function(mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
+        return _WrittenOutSurrogate.apply(mean, log_std, actions, old_log_prob, advantages, weights)
 
     assert th.autograd.gradcheck(function, (mean, log_std))
+
+
+WRITTEN_OUT_CASES = {
+    "tanh_64_64": ("gaussian", {}),
+    "relu_32_16": ("gaussian_relu_wide", {}),
+    "separate_extractors": ("gaussian_separate_extractors", {}),
+    "three_layers": ("gaussian", {"policy_kwargs": {"net_arch": [16, 24, 8]}}),
+    "no_hidden_layer": ("gaussian", {"policy_kwargs": {"net_arch": []}}),
+    "value_clip_and_entropy": ("gaussian", {"clip_range_vf": 0.05, "ent_coef": 0.01}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(WRITTEN_OUT_CASES))
+def test_written_out_backward_gives_autograds_losses_and_gradients(name: str) -> None:
+    """MlpPolicyKernels.losses_and_gradients against OffPolicyPPO's autograd route (SB3's evaluate_actions,
+    clipped_surrogate, F.mse_loss, loss.backward()) on the same minibatch: the losses and log-probabilities equal,
+    every parameter's gradient equal to rounding."""
+    case, kwargs = WRITTEN_OUT_CASES[name]
+    model = _model(case, **kwargs)
+    model.learn(64)  # a trained log_std and networks, not the initial ones
+    policy = model.policy
+    kernels = model._fast_policy()
+    parameters = list(policy.parameters())
+    assert kernels is not None and kernels.prepare_gradient_steps(parameters)
+    generator = th.Generator().manual_seed(1)
+    n = 40
+    obs = th.randn(n, *model.observation_space.shape, generator=generator)
+    with th.no_grad():
+        actions = policy.get_distribution(obs).get_actions()
+        old_log_prob = policy.evaluate_actions(obs, actions)[1] + 0.3 * th.randn(n, generator=generator)
+        old_values = policy.predict_values(obs).flatten() + 0.1 * th.randn(n, generator=generator)
+    advantages = th.randn(n, generator=generator)
+    weights = 2 * th.rand(n, generator=generator)
+    returns = th.randn(n, generator=generator)
+    clip_range, clip_range_vf = 0.2, model.clip_range_vf(1.0) if model.clip_range_vf is not None else None
+    args = (obs, actions, old_log_prob, advantages, weights, returns, old_values, clip_range, clip_range_vf)
+    if clip_range_vf is not None:  # some values inside the value clip, some outside
+        change = (policy.predict_values(obs).flatten() - old_values).abs()
+        assert (change < clip_range_vf).any() and (change > clip_range_vf).any()
+
+    got = kernels.losses_and_gradients(*args, model.vf_coef, model.ent_coef)
+    grads = [p.grad.clone() for p in parameters]
+    policy.optimizer.zero_grad()
+    expected = model._minibatch_losses(policy.evaluate_actions, *args, model.ent_coef != 0)
+    expected[-1].backward()
+    for key, a, b in zip(got._fields, got, expected, strict=True):
+        rtol = 1e-6 if key in ("entropy_loss", "loss") else 0  # the entropy as one row's, not the mean of n equal
+        th.testing.assert_close(a, b.detach(), rtol=rtol, atol=0, msg=key)
+    for param, a in zip(parameters, grads, strict=True):
+        th.testing.assert_close(a, param.grad, rtol=1e-5, atol=1e-7)
+    assert all(g.abs().sum() > 0 for g in grads)
+
+
+def test_written_out_backward_steps_aside_for_frozen_parameters_and_other_distributions() -> None:
+    """Autograd leaves a frozen parameter without gradient (Adam skips it); the written-out backward would write
+    one, so it steps aside; as it does for a distribution it does not know."""
+    model = _model("gaussian")
+    model.policy.value_net.weight.requires_grad_(False)
+    frozen = model.policy.value_net.weight.detach().clone()
+    assert not model._fast_policy().prepare_gradient_steps(list(model.policy.parameters()))
+    model.learn(128)
+    assert th.equal(model.policy.value_net.weight, frozen)
+    categorical = _model("categorical")
+    assert not categorical._fast_policy().prepare_gradient_steps(list(categorical.policy.parameters()))
+
+
+@pytest.mark.parametrize("kind", ["tensor", "post_accumulate", "module_backward"])
+def test_written_out_backward_steps_aside_for_backward_hooks_so_they_run(kind: str) -> None:
+    model = _model("gaussian")
+    calls: list[int] = []
+    weight = model.policy.action_net.weight
+    if kind == "tensor":
+        handle = weight.register_hook(lambda grad: calls.append(1))
+    elif kind == "post_accumulate":
+        handle = weight.register_post_accumulate_grad_hook(lambda param: calls.append(1))
+    else:
+        handle = model.policy.value_net.register_full_backward_hook(lambda module, grad_in, grad_out: calls.append(1))
+    if kind == "module_backward":  # the module must be called: SB3's methods for everything
+        assert model._fast_policy() is None
+    else:
+        assert not model._fast_policy().prepare_gradient_steps(list(model.policy.parameters()))
+    model.learn(64)
+    assert calls  # autograd ran the gradient steps, with the hook
+    handle.remove()
+    assert model._fast_policy().prepare_gradient_steps(list(model.policy.parameters()))

@@ -583,8 +583,15 @@ def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch
 
     import sb3_offppo.fast_policy as fast_policy_module
 
+    original_gaussian = fast_policy_module.gaussian_surrogate
+
+    def recording_gaussian(mean, log_std, actions, old_log_prob, advantages, weights, clip):  # type: ignore[no-untyped-def]
+        surrogate = original_gaussian(mean, log_std, actions, old_log_prob, advantages, weights, clip)
+        seen.append((surrogate.log_prob.clone(), old_log_prob.clone(), weights.clone()))
+        return surrogate
+
     monkeypatch.setattr(offppo_module, "clipped_surrogate", recording)
-    monkeypatch.setattr(fast_policy_module, "clipped_surrogate", recording)  # the Gaussian route's forward
+    monkeypatch.setattr(fast_policy_module, "gaussian_surrogate", recording_gaussian)  # the Gaussian route's
     model = OffPolicyPPO(
         "MlpPolicy", "Pendulum-v1", buffer_size=64, n_steps=32, batch_size=12, n_epochs=3, sampling="all", seed=0
     )
