@@ -9,8 +9,9 @@ values, log-probabilities and their autograd gradients are bit for bit those of 
 step's backward is written out (:meth:`MlpPolicyKernels.losses_and_gradients`: the losses are SB3's, the gradient
 equals autograd's to rounding). What it leaves out is overhead: module ``__call__`` dispatch, the distribution objects
 and their argument validation (two host syncs per construction and one per ``log_prob``), and, when acting,
-autograd (``inference_mode``) and torch's per-op cost on tiny tensors (the Gaussian head runs in numpy, whose
-``+ - * /`` are IEEE-rounded exactly as torch's).
+autograd (detached weight views), an allocation per op (each layer writes into a buffer kept per batch size) and
+torch's per-op cost on tiny tensors (the Gaussian head runs in numpy, whose ``+ - * /`` are IEEE-rounded exactly
+as torch's).
 
 It applies only where it is exactly SB3's computation: the class is ``ActorCriticPolicy`` itself, the
 observation space a non-image ``Box`` through ``FlattenExtractor``, the extractor SB3's ``MlpExtractor`` of
@@ -149,6 +150,7 @@ class MlpPolicyKernels:
         ]
         self._acting_head = (self.action_net.weight.detach().t(), self.action_net.bias.detach())
         self._on_cpu = self.policy.device.type == "cpu"  # policy.device walks the parameters: not per step
+        self._acting_buffers: dict[int, tuple] = {}  # by batch size (n_envs), made at the first step
         if self.gaussian:
             with th.inference_mode():
                 scale = self.policy.log_std.exp()  # ones_like(mean) * exp(log_std): the same values per row
@@ -162,26 +164,32 @@ class MlpPolicyKernels:
         policy = self.policy
         if not self._on_cpu:
             return self._act_on_device(obs)
-        # preprocess_obs (float) and FlattenExtractor, in numpy: the same float32 values as torch's .float().
-        features = np.asarray(obs).reshape(len(obs), -1).astype(np.float32)
-        with th.inference_mode():
-            # F.linear as mm + in-place bias and activation: fewer dispatches for a batch of n_envs.
-            hidden = th.from_numpy(features)
-            for weight_t, bias, activation_ in self._acting_layers:
-                hidden = th.mm(hidden, weight_t)
-                hidden += bias
-                if activation_ is not None:
-                    activation_(hidden)
-            if not self.gaussian:
-                distribution = policy._get_action_dist_from_latent(hidden)
+        if not self.gaussian:
+            # preprocess_obs (float) and FlattenExtractor, in numpy: the same float32 values as torch's .float().
+            features = np.asarray(obs).reshape(len(obs), -1).astype(np.float32)
+            with th.inference_mode():
+                distribution = policy._get_action_dist_from_latent(self._acting_latent(th.from_numpy(features)))
                 actions = distribution.get_actions()
                 return actions.numpy(), distribution.log_prob(actions).numpy()
-            mean_t = th.mm(hidden, self._acting_head[0])
-            mean_t += self._acting_head[1]
-            noise_t = th.empty(mean_t.shape, dtype=mean_t.dtype).normal_()  # Normal.rsample's draw
-        mean, noise = mean_t.numpy(), noise_t.numpy()
+        buffers = self._acting_buffers.get(len(obs))
+        if buffers is None:
+            buffers = self._acting_buffers[len(obs)] = self._make_acting_buffers(len(obs))
+        features, features_np, mean_t, mean, noise_t, noise = buffers[:6]
+        # preprocess_obs (float) and FlattenExtractor into the features buffer: astype's float32 values.
+        np.copyto(features_np, np.asarray(obs).reshape(len(obs), -1), casting="unsafe")
+        # No autograd to switch off: the weight views are detached, the buffers need no grad. F.linear's own
+        # addmm into the layer's buffer and the activation in place: the same values, no allocation per step.
+        hidden = features
+        for (weight_t, bias, activation_), out in zip(self._acting_layers, buffers[6:], strict=True):
+            th.addmm(bias, hidden, weight_t, out=out)
+            if activation_ is not None:
+                activation_(out)
+            hidden = out
+        th.addmm(self._acting_head[1], hidden, self._acting_head[0], out=mean_t)
+        noise_t.normal_()  # Normal.rsample's draw, of the same size: the same numbers from the generator
         # loc + eps * scale, then Normal.log_prob's -((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi)),
-        # summed over the action dims; as ufuncs writing in place (half the time of the expression).
+        # summed over the action dims; as ufuncs writing in place (half the time of the expression). The
+        # results are new arrays: the buffers are overwritten at the next step.
         sampled = np.add(mean, np.multiply(noise, self._scale))
         log_prob = np.subtract(sampled, mean)
         np.multiply(log_prob, log_prob, out=log_prob)
@@ -189,7 +197,25 @@ class MlpPolicyKernels:
         np.divide(log_prob, self._two_var, out=log_prob)
         np.subtract(log_prob, self._log_scale, out=log_prob)
         np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
-        return sampled, log_prob.sum(axis=1)
+        return sampled, np.add.reduce(log_prob, axis=1)  # ndarray.sum without its Python wrapper
+
+    def _acting_latent(self, hidden: th.Tensor) -> th.Tensor:
+        for weight_t, bias, activation_ in self._acting_layers:
+            hidden = th.mm(hidden, weight_t)
+            hidden += bias
+            if activation_ is not None:
+                activation_(hidden)
+        return hidden
+
+    def _make_acting_buffers(self, n: int) -> tuple:
+        """Tensors for one batch of ``n`` observations, each with its numpy view where numpy reads or writes it:
+        features, mean, noise, then one per hidden layer."""
+        first = self.pi_layers[0][0] if self.pi_layers else self.action_net
+        features = th.empty((n, first.in_features), dtype=th.float32)  # the flattened observation
+        action_dim = self.action_net.out_features
+        mean, noise = th.empty((n, action_dim)), th.empty((n, action_dim))
+        layers = [th.empty((n, linear.out_features)) for linear, _ in self.pi_layers]
+        return (features, features.numpy(), mean, mean.numpy(), noise, noise.numpy(), *layers)
 
     def _act_on_device(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Off the CPU: the latent on the device, then SB3's distribution head."""

@@ -83,6 +83,26 @@ def test_acting_gives_sb3s_actions_and_log_probs_from_the_same_draws(case: str, 
         assert actions.dtype == expected_actions.numpy().dtype and log_prob.shape == (n_envs,)
 
 
+@pytest.mark.parametrize("net_arch", [[64, 64], []])
+def test_acting_returns_new_arrays_that_the_next_step_leaves_alone(net_arch: list[int]) -> None:
+    """The Gaussian route writes each layer into a buffer kept per batch size; what it returns must not be one."""
+    model = _model("gaussian", n_envs=3, policy_kwargs={"net_arch": net_arch})
+    kernels = model._fast_policy()
+    kernels.refresh()
+    first_obs = np.ones((3, 3), np.float32)
+    actions, log_prob = kernels.act(first_obs)
+    kept = actions.copy(), log_prob.copy()
+    th.manual_seed(0)
+    kernels.act(-first_obs)
+    kernels.act(first_obs[:1])  # another batch size: its own buffers
+    assert np.array_equal(actions, kept[0]) and np.array_equal(log_prob, kept[1])
+    with th.no_grad():  # and the draw after a step is SB3's draw
+        th.manual_seed(0)
+        expected = model.policy.get_distribution(th.as_tensor(-first_obs)).get_actions().numpy()
+    th.manual_seed(0)
+    np.testing.assert_allclose(kernels.act(-first_obs)[0], expected, **TOL)
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("entropy_with_grad", [True, False])
 def test_evaluate_actions_gives_sb3s_values_log_probs_entropy_and_gradients(case: str, entropy_with_grad: bool) -> None:
