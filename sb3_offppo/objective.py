@@ -103,6 +103,13 @@ def normalize_advantages(advantages: th.Tensor, weights: th.Tensor | None = None
     return (advantages - centre) / (advantages.std(dim=-1, keepdim=True) + 1e-8)
 
 
+def split_minibatches(values: th.Tensor, batch_size: int) -> tuple[th.Tensor, th.Tensor]:
+    """An epoch's ``values`` in minibatch order as the full minibatches, ``[n // batch_size, batch_size]``, and the
+    shorter last one (empty if ``batch_size`` divides ``n``)."""
+    n_full = (len(values) // batch_size) * batch_size
+    return values[:n_full].reshape(-1, batch_size), values[n_full:]
+
+
 def normalize_advantages_by_minibatch(advantages: th.Tensor, batch_size: int, weights: th.Tensor | None = None) -> th.Tensor:
     """:func:`normalize_advantages` of each consecutive minibatch of ``batch_size`` of an epoch in minibatch order,
     all full minibatches in one pass; the last may be shorter, and one of a single sample is left as it is (as SB3's
@@ -113,20 +120,28 @@ def normalize_advantages_by_minibatch(advantages: th.Tensor, batch_size: int, we
     :param weights: ``[n]`` or ``None``, as for :func:`normalize_advantages`.
     :return: ``[n]``.
     """
-    n_full = (len(advantages) // batch_size) * batch_size
     if batch_size == 1:
         return advantages
+    rows, tail = split_minibatches(advantages, batch_size)
+    row_weights, tail_weights = (None, None) if weights is None else split_minibatches(weights, batch_size)
     parts = []
-    if n_full > 0:
-        rows = advantages[:n_full].reshape(-1, batch_size)
-        row_weights = None if weights is None else weights[:n_full].reshape(-1, batch_size)
+    if len(rows) > 0:
         parts.append(normalize_advantages(rows, row_weights).reshape(-1))
-    tail = advantages[n_full:]
     if len(tail) > 1:
-        parts.append(normalize_advantages(tail, None if weights is None else weights[n_full:]))
+        parts.append(normalize_advantages(tail, tail_weights))
     elif len(tail) == 1:
         parts.append(tail)
     return th.cat(parts)
+
+
+def minibatch_means(values: th.Tensor, batch_size: int) -> th.Tensor:
+    """The mean of each consecutive run of ``batch_size`` values (the last run may be shorter): per-minibatch
+    statistics of an epoch whose values are stored in minibatch order."""
+    rows, tail = split_minibatches(values, batch_size)
+    means = [rows.mean(dim=1)]
+    if len(tail) > 0:
+        means.append(tail.mean().reshape(1))
+    return th.cat(means)
 
 
 def effective_sample_size(weights: th.Tensor) -> th.Tensor:

@@ -30,6 +30,7 @@ from sb3_offppo.objective import (
     effective_sample_size,
     effective_sample_size_by_group,
     importance_weights,
+    minibatch_means,
     normalize_advantages_by_minibatch,
     weight_quantiles,
 )
@@ -89,16 +90,6 @@ def stratified_segment_length(n_steps: int, n_rollouts: int) -> int:
     into at least one block per rollout the replay holds (``n_steps / n_rollouts`` when it divides)."""
     limit = max(n_steps // n_rollouts, 1)
     return max(d for d in range(1, limit + 1) if n_steps % d == 0)
-
-
-def minibatch_means(values: th.Tensor, batch_size: int) -> th.Tensor:
-    """The mean of each consecutive run of ``batch_size`` values (the last run may be shorter): per-minibatch
-    statistics of an epoch whose values are stored in minibatch order."""
-    n_full = (len(values) // batch_size) * batch_size
-    means = [values[:n_full].reshape(-1, batch_size).mean(dim=1)]
-    if n_full < len(values):
-        means.append(values[n_full:].mean().reshape(1))
-    return th.cat(means)
 
 
 def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:

@@ -29,8 +29,12 @@ from sb3_offppo.fast_policy import (
     gaussian_surrogate_backward,
     with_fused_adam,
 )
-from sb3_offppo.objective import clipped_surrogate, normalize_advantages, normalize_advantages_by_minibatch
-from sb3_offppo.offppo import minibatch_means
+from sb3_offppo.objective import (
+    clipped_surrogate,
+    minibatch_means,
+    normalize_advantages,
+    normalize_advantages_by_minibatch,
+)
 
 TOL = dict(rtol=0, atol=1e-6)
 
