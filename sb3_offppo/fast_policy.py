@@ -22,7 +22,7 @@ head on the fast latent features.
 """
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -297,18 +297,7 @@ class MlpPolicyKernels:
                 d_z = previous_backward(d_z, inputs[index])
 
     def losses_and_gradients(
-        self,
-        obs: th.Tensor,
-        actions: th.Tensor,
-        old_log_prob: th.Tensor,
-        advantages: th.Tensor,
-        weights: th.Tensor,
-        returns: th.Tensor,
-        old_values: th.Tensor,
-        clip_range: float,
-        clip_range_vf: float | None,
-        vf_coef: float,
-        ent_coef: float,
+        self, data: "Minibatch", clip_range: float, clip_range_vf: float | None, vf_coef: float, ent_coef: float
     ) -> "MinibatchLosses":
         """One minibatch of a Gaussian policy: the losses OffPolicyPPO's gradient step logs, and the gradient of
         ``policy_loss + ent_coef * entropy_loss + vf_coef * value_loss`` written into every parameter's ``.grad``,
@@ -319,6 +308,7 @@ class MlpPolicyKernels:
         equals autograd's to rounding (tests/test_fast_policy.py). The value clip's gradient passes where
         ``-clip_range_vf <= V - V_old <= clip_range_vf`` (clamp's inclusive bounds)."""
         log_std = self.policy.log_std
+        obs, actions, old_log_prob, advantages, weights, returns, old_values = data
         with th.no_grad():
             features = self._features(obs)
             pi_inputs, mean = self._mlp_forward(self._pi_train, features)
@@ -382,6 +372,19 @@ def with_fused_adam(policy_kwargs: dict, device: th.device) -> dict:
         return policy_kwargs
     # SB3's ActorCriticPolicy adds eps=1e-5 only when it gets no optimizer_kwargs: give it here.
     return {**policy_kwargs, "optimizer_kwargs": {"eps": 1e-5, "fused": True}}
+
+
+class Minibatch(NamedTuple):
+    """One gradient step's samples: observations (a tensor here; a dict of them for SB3's route), actions,
+    ``log pi_old``, advantages, ``w``, value targets and the values at the start of the update."""
+
+    observations: Any
+    actions: th.Tensor
+    old_log_prob: th.Tensor
+    advantages: th.Tensor
+    weights: th.Tensor
+    returns: th.Tensor
+    old_values: th.Tensor
 
 
 class MinibatchLosses(NamedTuple):

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
 from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
-from sb3_offppo.fast_policy import FusedAdamStep, MlpPolicyKernels, with_fused_adam
+from sb3_offppo.fast_policy import FusedAdamStep, Minibatch, MinibatchLosses, MlpPolicyKernels, with_fused_adam
 from sb3_offppo.fast_policy import clip_grad_norm_ as fast_clip_grad_norm_
 from sb3_offppo.objective import (
     TorchDistribution,
@@ -879,37 +879,22 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             n_seen = 0
             for start in range(0, n_samples, self.batch_size):
                 minibatch = slice(start, start + self.batch_size)
-                minibatch_advantages = advantages[minibatch]
-                minibatch_weights = weights[minibatch]
+                data = Minibatch(
+                    self._index_obs(observations, minibatch),  # type: ignore[arg-type]
+                    actions[minibatch],
+                    old_log_prob[minibatch],
+                    advantages[minibatch],
+                    weights[minibatch],
+                    returns[minibatch],
+                    old_values[minibatch],
+                )
                 if written_out:
                     step = kernels.losses_and_gradients(  # type: ignore[union-attr]
-                        self._index_obs(observations, minibatch),  # type: ignore[arg-type]
-                        actions[minibatch],
-                        old_log_prob[minibatch],
-                        minibatch_advantages,
-                        minibatch_weights,
-                        returns[minibatch],
-                        old_values[minibatch],
-                        clip_range,
-                        clip_range_vf,
-                        self.vf_coef,
-                        self.ent_coef,
+                        data, clip_range, clip_range_vf, self.vf_coef, self.ent_coef
                     )
-                    policy_loss, value_loss, entropy_loss, log_prob, loss = step
                 else:
-                    policy_loss, value_loss, entropy_loss, log_prob, loss = self._minibatch_losses(
-                        evaluate_actions,
-                        self._index_obs(observations, minibatch),  # type: ignore[arg-type]
-                        actions[minibatch],
-                        old_log_prob[minibatch],
-                        minibatch_advantages,
-                        minibatch_weights,
-                        returns[minibatch],
-                        old_values[minibatch],
-                        clip_range,
-                        clip_range_vf,
-                        entropy_in_graph,
-                    )
+                    step = self._minibatch_losses(evaluate_actions, data, clip_range, clip_range_vf, entropy_in_graph)
+                policy_loss, value_loss, entropy_loss, log_prob, loss = step
 
                 losses["policy_gradient_loss"].append(policy_loss.detach())
                 losses["value_loss"].append(value_loss.detach())
@@ -955,39 +940,33 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     def _minibatch_losses(
         self,
         evaluate_actions: Any,
-        observations: Observation,
-        actions: th.Tensor,
-        old_log_prob: th.Tensor,
-        advantages: th.Tensor,
-        weights: th.Tensor,
-        returns: th.Tensor,
-        old_values: th.Tensor,
+        data: Minibatch,
         clip_range: float,
         clip_range_vf: float | None,
         entropy_in_graph: bool,
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+    ) -> MinibatchLosses:
         """One minibatch's policy, value and entropy losses, ``log pi`` and the loss to backpropagate with autograd,
         as SB3 2.9.2 ``PPO.train``'s step computes them; what differs: the surrogate carries ``w`` (Eq. 12) and the
         value targets are V-trace's. The route for policies that ``MlpPolicyKernels.losses_and_gradients`` does
         not cover."""
-        values_pred, log_prob, entropy = evaluate_actions(observations, actions)
+        values_pred, log_prob, entropy = evaluate_actions(data.observations, data.actions)
         # Eq. (12), maximised: w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A).
-        policy_loss = -clipped_surrogate(log_prob, old_log_prob, advantages, weights, clip_range).mean()
+        policy_loss = -clipped_surrogate(log_prob, data.old_log_prob, data.advantages, data.weights, clip_range).mean()
         values_pred = values_pred.flatten()
         if clip_range_vf is None:
             values_clipped = values_pred
         else:
             # Clip the difference to the values at the start of the update, as PPO does.
-            values_clipped = old_values + th.clamp(values_pred - old_values, -clip_range_vf, clip_range_vf)
+            values_clipped = data.old_values + th.clamp(values_pred - data.old_values, -clip_range_vf, clip_range_vf)
         # Regress V_w(s) on the V-trace targets (MSE).
-        value_loss = F.mse_loss(returns, values_clipped)
+        value_loss = F.mse_loss(data.returns, values_clipped)
         # Entropy loss favours exploration; approximate it when no analytical form exists.
         entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
         if entropy_in_graph:
             loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
         else:
             loss = policy_loss + self.vf_coef * value_loss
-        return policy_loss, value_loss, entropy_loss, log_prob, loss
+        return MinibatchLosses(policy_loss, value_loss, entropy_loss, log_prob, loss)
 
     def _log_update(
         self,

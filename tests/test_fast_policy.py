@@ -23,6 +23,7 @@ from stable_baselines3.common.utils import obs_as_tensor
 from sb3_offppo import OffPolicyPPO
 from sb3_offppo.fast_policy import (
     FusedAdamStep,
+    Minibatch,
     MlpPolicyKernels,
     clip_grad_norm_,
     gaussian_surrogate,
@@ -489,15 +490,15 @@ def test_written_out_backward_gives_autograds_losses_and_gradients(name: str) ->
     weights = 2 * th.rand(n, generator=generator)
     returns = th.randn(n, generator=generator)
     clip_range, clip_range_vf = 0.2, model.clip_range_vf(1.0) if model.clip_range_vf is not None else None
-    args = (obs, actions, old_log_prob, advantages, weights, returns, old_values, clip_range, clip_range_vf)
+    data = Minibatch(obs, actions, old_log_prob, advantages, weights, returns, old_values)
     if clip_range_vf is not None:  # some values inside the value clip, some outside
         change = (policy.predict_values(obs).flatten() - old_values).abs()
         assert (change < clip_range_vf).any() and (change > clip_range_vf).any()
 
-    got = kernels.losses_and_gradients(*args, model.vf_coef, model.ent_coef)
+    got = kernels.losses_and_gradients(data, clip_range, clip_range_vf, model.vf_coef, model.ent_coef)
     grads = [p.grad.clone() for p in parameters]
     policy.optimizer.zero_grad()
-    expected = model._minibatch_losses(policy.evaluate_actions, *args, model.ent_coef != 0)
+    expected = model._minibatch_losses(policy.evaluate_actions, data, clip_range, clip_range_vf, model.ent_coef != 0)
     expected[-1].backward()
     for key, a, b in zip(got._fields, got, expected, strict=True):
         rtol = 1e-6 if key in ("entropy_loss", "loss") else 0  # the entropy as one row's, not the mean of n equal
