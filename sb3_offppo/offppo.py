@@ -823,10 +823,11 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         ``PPO.train``; what differs: the surrogate carries ``w``, the value targets are V-trace's,
         the advantages may be centred on their ``w``-weighted mean (``advantage_normalization``).
         For speed (the same numbers): each epoch's data is gathered once in minibatch order, so a
-        minibatch is a slice; an ``MlpPolicy`` takes the fast route of sb3_offppo/fast_policy.py; the
-        approximate KL and clip fraction are computed per minibatch but after the epoch, from the
-        minibatches' detached log-probabilities, in a few ops instead of a few per minibatch; no host
-        sync per step unless ``target_kl`` needs the KL before each step."""
+        minibatch is a slice; an ``MlpPolicy`` takes the fast route of sb3_offppo/fast_policy.py (for a
+        Gaussian one, the backward written out instead of autograd: the same losses, gradients equal to
+        rounding); the approximate KL and clip fraction are computed per minibatch but after the epoch,
+        from the minibatches' detached log-probabilities, in a few ops instead of a few per minibatch; no
+        host sync per step unless ``target_kl`` needs the KL before each step."""
         n_samples = batch.returns.shape[0]
         losses: dict[str, list[th.Tensor]] = {
             key: [] for key in ("entropy_loss", "policy_gradient_loss", "value_loss", "approx_kl", "clip_fraction")
