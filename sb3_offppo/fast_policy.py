@@ -104,6 +104,7 @@ class MlpPolicyKernels:
         self.action_net: nn.Linear = policy.action_net  # type: ignore[assignment]
         self.value_net: nn.Linear = policy.value_net  # type: ignore[assignment]
         self.gaussian = type(policy.action_dist) is DiagGaussianDistribution
+        self._compiled_step: Any = None  # compiled_losses_and_gradients(), made at its first use
         # Set by refresh() before each rollout.
         self._scale = self._two_var = self._log_scale = np.empty(0, dtype=np.float32)
 
@@ -338,6 +339,14 @@ class MlpPolicyKernels:
             self._mlp_backward(self._pi_train, pi_inputs, d_mean)
             self._mlp_backward(self._vf_train, vf_inputs, d_values.unsqueeze(1))
         return MinibatchLosses(surrogate.loss, value_loss, entropy_loss, surrogate.log_prob, loss)
+
+    def compiled_losses_and_gradients(self) -> Any:
+        """:meth:`losses_and_gradients` through ``torch.compile`` (made once per kernels object; each new
+        minibatch shape, or a new value of a float argument, compiles again). Its fused kernels round
+        differently: the losses and gradients equal the eager step's to rounding, not bit for bit."""
+        if self._compiled_step is None:
+            self._compiled_step = th.compile(self.losses_and_gradients, dynamic=False)
+        return self._compiled_step
 
     def evaluate_actions(
         self, obs: th.Tensor, actions: th.Tensor, entropy_with_grad: bool = True

@@ -209,6 +209,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     # The bit-identical fast route through SB3's MlpPolicy (sb3_offppo/fast_policy.py) where it applies;
     # False runs SB3's policy methods everywhere (the tests compare the two).
     use_fast_policy: bool = True
+    # Opt-in: a Gaussian MlpPolicy's gradient step (MlpPolicyKernels.losses_and_gradients) through
+    # torch.compile. About twice as fast per step on this CPU, after a compile of ~20 s per minibatch shape;
+    # losses and gradients then equal the eager step's to rounding, no longer bit for bit. Not saved.
+    compile_gradient_step: bool = False
 
     def __init__(
         self,
@@ -848,6 +852,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         entropy_in_graph = self.ent_coef != 0
         # A diagonal Gaussian MlpPolicy: the losses and their gradient with the backward written out, no autograd.
         written_out = kernels is not None and kernels.prepare_gradient_steps(parameters)
+        if written_out:
+            losses_and_gradients = (
+                kernels.compiled_losses_and_gradients()  # type: ignore[union-attr]
+                if self.compile_gradient_step
+                else kernels.losses_and_gradients  # type: ignore[union-attr]
+            )
         evaluate_actions = (
             functools.partial(kernels.evaluate_actions, entropy_with_grad=entropy_in_graph)
             if kernels is not None
@@ -890,9 +900,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                     old_values[minibatch],
                 )
                 if written_out:
-                    step = kernels.losses_and_gradients(  # type: ignore[union-attr]
-                        data, clip_range, clip_range_vf, self.vf_coef, self.ent_coef
-                    )
+                    step = losses_and_gradients(data, clip_range, clip_range_vf, self.vf_coef, self.ent_coef)
                 else:
                     step = self._minibatch_losses(evaluate_actions, data, clip_range, clip_range_vf, entropy_in_graph)
                 policy_loss, value_loss, entropy_loss, log_prob, loss = step

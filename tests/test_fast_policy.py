@@ -540,3 +540,24 @@ def test_written_out_backward_steps_aside_for_backward_hooks_so_they_run(kind: s
     assert calls  # autograd ran the gradient steps, with the hook
     handle.remove()
     assert model._fast_policy().prepare_gradient_steps(list(model.policy.parameters()))
+
+
+def test_the_compiled_gradient_step_learns_as_the_eager_one_and_saves(tmp_path: pathlib.Path) -> None:
+    """compile_gradient_step: losses_and_gradients through torch.compile gives the eager step's learning to
+    rounding, and the compiled function is not part of what a model saves."""
+    models = []
+    for compiled in (False, True):
+        model = _model("gaussian", sampling="all", buffer_size=192, clip_range_vf=0.2)
+        model.compile_gradient_step = compiled
+        model.learn(192)
+        models.append(model)
+    eager, compiled_model = models
+    assert compiled_model._kernels._compiled_step is not None and eager._kernels._compiled_step is None
+    for a, b in zip(compiled_model.policy.parameters(), eager.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    for key in ("approx_kl", "clip_fraction", "policy_gradient_loss", "value_loss", "kl_pi_old_pi_new"):
+        assert compiled_model.last_update_stats[key] == pytest.approx(eager.last_update_stats[key], rel=1e-3, abs=1e-6)
+    compiled_model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip")
+    for a, b in zip(loaded.policy.parameters(), compiled_model.policy.parameters(), strict=True):
+        assert th.equal(a, b)
