@@ -77,6 +77,16 @@ ALGOS: dict[str, tuple[type[OnPolicyAlgorithm], dict[str, Any]]] = {
 }
 
 
+# --compile-gradient-step: OffPolicyPPO models take the opt-in compiled gradient step (compile_gradient_step).
+COMPILE_GRADIENT_STEP = False
+
+
+def _with_compile_option(model: OnPolicyAlgorithm) -> OnPolicyAlgorithm:
+    if isinstance(model, OffPolicyPPO):
+        model.compile_gradient_step = COMPILE_GRADIENT_STEP
+    return model
+
+
 def make_model(
     algo: str, env_id: str, settings: str, seed: int, n_envs: int = 1, vec_env_cls: type = DummyVecEnv
 ) -> OnPolicyAlgorithm:
@@ -84,7 +94,7 @@ def make_model(
     cls, algo_kwargs = ALGOS[algo]
     if cls is OffPolicyPPO:
         algo_kwargs = {**algo_kwargs, "buffer_size": REPLAY_ROLLOUTS * SETTINGS[settings]["n_steps"] * n_envs}
-    return cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings], **algo_kwargs)
+    return _with_compile_option(cls("MlpPolicy", env, seed=seed, policy_kwargs=NET, **SETTINGS[settings], **algo_kwargs))
 
 
 GRIDS = Path(__file__).resolve().parent / "grids"
@@ -99,7 +109,7 @@ def make_grid_model(name: str, env_id: str, seed: int) -> OnPolicyAlgorithm:
     spec = dataclasses.replace(specs[0], seed=seed)
     hyperparams, settings = preprocess_hyperparams(spec)
     env = make_env(spec, settings, seed=seed)
-    return algo_class(spec.algo)(env=env, seed=seed, device="cpu", verbose=0, **hyperparams)
+    return _with_compile_option(algo_class(spec.algo)(env=env, seed=seed, device="cpu", verbose=0, **hyperparams))
 
 
 def steps_per_second(model: OnPolicyAlgorithm, iterations: int) -> float:
@@ -508,7 +518,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=3, help="timed learn iterations per measurement")
     parser.add_argument("--rollouts", default="1,2,4,8,16,32", help="replay sizes of replay_scaling, in rollouts")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--compile-gradient-step",
+        action="store_true",
+        help="OffPolicyPPO with compile_gradient_step = True (the compile happens in each model's warm-up)",
+    )
     args = parser.parse_args(argv)
+    global COMPILE_GRADIENT_STEP
+    COMPILE_GRADIENT_STEP = args.compile_gradient_step
     th.set_num_threads(1)
     meta = {
         "command": "python -m benchmarks.throughput " + " ".join(sys.argv[1:] if argv is None else argv),

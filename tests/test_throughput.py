@@ -60,3 +60,14 @@ def test_limit_and_reuse_sections_measure_what_they_name(tmp_path: Path) -> None
     assert model.replay_buffer.capacity == 3 * 512
     report = (tmp_path / "THROUGHPUT.md").read_text()
     assert "## limit" in report and "| Hopper-v4 |" in report
+
+
+@pytest.mark.slow
+def test_compile_gradient_step_flag_reaches_the_models(tmp_path: Path) -> None:
+    args = ["--sections", "breakdown", "--envs", "Pendulum-v1", "--iterations", "1", "--out", str(tmp_path)]
+    assert throughput.main([*args, "--compile-gradient-step"]) == 0
+    assert throughput.make_model("offppo", "Pendulum-v1", "paper", seed=0).compile_gradient_step
+    meta = json.loads((tmp_path / "breakdown.json").read_text())["meta"]
+    assert "--compile-gradient-step" in meta["command"]
+    assert throughput.main(["--sections", "limit", "--envs", "Pendulum-v1", "--reps", "1", "--out", str(tmp_path)]) == 0
+    assert not throughput.make_model("offppo", "Pendulum-v1", "paper", seed=0).compile_gradient_step
