@@ -169,7 +169,7 @@ class MlpPolicyKernels:
             # preprocess_obs (float) and FlattenExtractor, in numpy: the same float32 values as torch's .float().
             features = np.asarray(obs).reshape(len(obs), -1).astype(np.float32)
             with th.inference_mode():
-                distribution = policy._get_action_dist_from_latent(self._acting_latent(th.from_numpy(features)))
+                distribution = policy._get_action_dist_from_latent(_forward(self.pi_layers, th.from_numpy(features)))
                 actions = distribution.get_actions()
                 return actions.numpy(), distribution.log_prob(actions).numpy()
         buffers = self._acting_buffers.get(len(obs))
@@ -199,14 +199,6 @@ class MlpPolicyKernels:
         np.subtract(log_prob, self._log_scale, out=log_prob)
         np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
         return sampled, np.add.reduce(log_prob, axis=1)  # ndarray.sum without its Python wrapper
-
-    def _acting_latent(self, hidden: th.Tensor) -> th.Tensor:
-        for weight_t, bias, activation_ in self._acting_layers:
-            hidden = th.mm(hidden, weight_t)
-            hidden += bias
-            if activation_ is not None:
-                activation_(hidden)
-        return hidden
 
     def _make_acting_buffers(self, n: int) -> tuple:
         """Tensors for one batch of ``n`` observations, each with its numpy view where numpy reads or writes it:
