@@ -50,6 +50,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import sb3_offppo
+import sb3_offppo.fast_policy as fast_policy
 import sb3_offppo.offppo as offppo_module
 from benchmarks.envs import algo_class, make_env, preprocess_hyperparams
 from benchmarks.grid_spec import load_grid
@@ -195,7 +196,10 @@ class ZeroCostActor:
     def usable(self) -> bool:
         return True
 
-    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def defers_log_probs(self) -> bool:
+        return False  # its log mu costs nothing: nothing to defer
+
+    def act(self, obs: np.ndarray, defer: bool = False) -> tuple[np.ndarray, np.ndarray]:
         return self._actions, self._log_probs
 
 
@@ -282,11 +286,14 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
         model.collect_rollouts = watch.wrap("collection total", model.collect_rollouts)  # type: ignore[method-assign]
         model.train = watch.wrap("update total", model.train)  # type: ignore[method-assign]
         original_vtrace = offppo_module.vtrace
+        original_pop = fast_policy.DeferredGaussianLogProbs.pop
         acting = "acting (policy forward, sampling, log-probability)"
         if isinstance(model, OffPolicyPPO):
             kernels = model._fast_policy()
             if kernels is not None:
                 kernels.act = watch.wrap(acting, kernels.act)  # type: ignore[method-assign]
+                # The log mu that act() leaves for the end of the rollout is acting too.
+                fast_policy.DeferredGaussianLogProbs.pop = watch.wrap(acting, original_pop)  # type: ignore[method-assign]
             else:
                 model.policy.get_distribution = watch.wrap(acting, model.policy.get_distribution)  # type: ignore[method-assign]
             model.replay_buffer.add = watch.wrap("replay bookkeeping (add)", model.replay_buffer.add)  # type: ignore[method-assign]
@@ -306,6 +313,7 @@ def section_breakdown(env_id: str, iterations: int) -> dict[str, Any]:
         model.learn(iterations * model.n_steps, reset_num_timesteps=False)
         total = time.perf_counter() - start
         offppo_module.vtrace = original_vtrace
+        fast_policy.DeferredGaussianLogProbs.pop = original_pop  # type: ignore[method-assign]
         seconds = dict(watch.seconds)
         collection_other = seconds["collection total"] - seconds["env stepping"]
         collection_other -= seconds.get("replay bookkeeping (add)", 0.0) + seconds.get("rollout buffer add", 0.0)

@@ -15,7 +15,7 @@ sampling time with the statistics of that moment, as SB3's off-policy replay buf
 """
 
 import warnings
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import torch as th
@@ -60,6 +60,12 @@ def _storage_dtype(space: spaces.Space) -> np.dtype:
     # float64 and doubling the replay's memory buys nothing for float32 networks.
     dtype = np.dtype(space.dtype)
     return np.dtype(np.float32) if np.issubdtype(dtype, np.floating) else dtype
+
+
+class DeferredLogProbs(Protocol):
+    """What computes the log mu of rows added without it (sb3_offppo/fast_policy.py's acting route)."""
+
+    def pop(self, n: int) -> np.ndarray: ...
 
 
 class BehaviourReplayBuffer:
@@ -108,6 +114,22 @@ class BehaviourReplayBuffer:
         self.block_orders: dict[int, np.ndarray] = {}
         self.pos = 0
         self.full = False
+        # Rows added without their log mu, and what computes it (defer_log_probs): not pickled, flushed first.
+        self._deferred: DeferredLogProbs | None = None
+        self._deferred_rows: list[int] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        # A pickled replay (save_replay_buffer, a checkpoint, a deep copy) holds every row's log mu.
+        self.flush_log_probs()
+        state = self.__dict__.copy()
+        state["_deferred"], state["_deferred_rows"] = None, []
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        # Replays pickled before deferred log mu existed.
+        self.__dict__.setdefault("_deferred", None)
+        self.__dict__.setdefault("_deferred_rows", [])
 
     # ------------------------------------------------------------------ storage helpers
     def _allocate_observations(self, rows: int) -> Observation:
@@ -157,7 +179,7 @@ class BehaviourReplayBuffer:
         obs: Observation,
         action: np.ndarray,
         reward: np.ndarray,
-        behaviour_log_prob: np.ndarray,
+        behaviour_log_prob: np.ndarray | None,
         terminated: np.ndarray,
         truncated: np.ndarray,
         terminal_observations: list[Observation | None],
@@ -169,7 +191,8 @@ class BehaviourReplayBuffer:
         :param obs: ``[n_envs, *obs_shape]`` ``s_t`` (original, un-normalised).
         :param action: ``[n_envs, action_dim]`` (or ``[n_envs]``) sampled, unclipped ``a_t``.
         :param reward: ``[n_envs]`` original ``r_t``.
-        :param behaviour_log_prob: ``[n_envs]`` ``log mu(a_t|s_t)``.
+        :param behaviour_log_prob: ``[n_envs]`` ``log mu(a_t|s_t)``; ``None``: computed later by the source
+            given to :meth:`defer_log_probs` (the row holds NaN until :meth:`flush_log_probs`).
         :param terminated: ``[n_envs]`` bool.
         :param truncated: ``[n_envs]`` bool.
         :param terminal_observations: per env, the terminal observation of a truncated step, else None.
@@ -187,7 +210,15 @@ class BehaviourReplayBuffer:
             self.observations[row] = stored
         self.actions[row] = np.asarray(action).reshape(self.n_envs, self.action_dim)
         self.rewards[row] = np.asarray(reward).reshape(self.n_envs)
-        self.behaviour_log_probs[row] = np.asarray(behaviour_log_prob).reshape(self.n_envs)
+        if behaviour_log_prob is None:
+            if self._deferred is None:
+                raise ValueError("behaviour_log_prob is None, but no deferred log mu was set (defer_log_probs)")
+            if len(self._deferred_rows) == self.capacity:  # the oldest deferred row is about to be overwritten
+                self.flush_log_probs()
+            self.behaviour_log_probs[row] = np.nan  # until flush_log_probs: never a stale value
+            self._deferred_rows.append(row)
+        else:
+            self.behaviour_log_probs[row] = np.asarray(behaviour_log_prob).reshape(self.n_envs)
         self.terminated[row] = np.asarray(terminated).reshape(self.n_envs)
         self.truncated[row] = np.asarray(truncated).reshape(self.n_envs)
         self.rollout_ids[row] = rollout_id
@@ -202,6 +233,21 @@ class BehaviourReplayBuffer:
         self.pos = (self.pos + 1) % self.capacity
         if self.pos == 0:
             self.full = True
+
+    def defer_log_probs(self, source: "DeferredLogProbs | None") -> None:
+        """Rows added from now on with ``behaviour_log_prob=None`` take their log mu from ``source``, whose
+        ``pop(n)`` gives the ``[n, n_envs]`` log mu of its ``n`` oldest steps, in the order they were added.
+        Rows deferred to an earlier source are flushed first; ``None`` stops deferring."""
+        self.flush_log_probs()
+        self._deferred = source
+
+    def flush_log_probs(self) -> None:
+        """Write the log mu of every row added without it (a no-op when there is none)."""
+        rows = self._deferred_rows
+        if rows:
+            assert self._deferred is not None
+            self.behaviour_log_probs[rows] = self._deferred.pop(len(rows))
+            self._deferred_rows = []
 
     @staticmethod
     def _copy_obs(obs: Observation) -> Observation:
@@ -337,6 +383,7 @@ class BehaviourReplayBuffer:
         :param current_rollout: index of the newest rollout, for ``ages``.
         :param env: VecNormalize whose current statistics normalise observations and rewards.
         """
+        self.flush_log_probs()
         size = self.size()
         if np.any(starts < 0) or np.any(starts + length > size):
             raise ValueError(f"segments must lie within the {size} stored steps per env")

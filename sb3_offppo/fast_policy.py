@@ -93,6 +93,46 @@ def _forward(layers: list, x: th.Tensor) -> th.Tensor:
     return x
 
 
+def gaussian_log_prob(actions: np.ndarray, mean: np.ndarray, two_var: np.ndarray, log_scale: np.ndarray) -> np.ndarray:
+    """``Normal(mean, scale).log_prob(actions)`` summed over the last (action) dim, as torch computes it in float32:
+    ``-((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi))``, op for op as numpy ufuncs writing in place (half
+    the time of the expression; numpy's ``+ - * /`` round as torch's). Elementwise, with one sum per row: the same
+    numbers for one step ``[n_envs, d]`` or many stacked ``[steps, n_envs, d]``."""
+    log_prob = np.subtract(actions, mean)
+    np.multiply(log_prob, log_prob, out=log_prob)
+    np.negative(log_prob, out=log_prob)
+    np.divide(log_prob, two_var, out=log_prob)
+    np.subtract(log_prob, log_scale, out=log_prob)
+    np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
+    return np.add.reduce(log_prob, axis=-1)  # ndarray.sum without its Python wrapper
+
+
+class DeferredGaussianLogProbs:
+    """The log-probabilities of steps that :meth:`MlpPolicyKernels.act` sampled with ``defer=True``, under one
+    rollout's scale, computed when they are needed (:meth:`pop`, called by the replay that holds the steps)."""
+
+    def __init__(self, two_var: np.ndarray, log_scale: np.ndarray) -> None:
+        self.two_var, self.log_scale = two_var, log_scale
+        self.means: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
+
+    def record(self, mean: np.ndarray, actions: np.ndarray) -> None:
+        # The mean is act()'s buffer, overwritten at the next step: a copy. The actions are a new array already.
+        self.means.append(mean.copy())
+        self.actions.append(actions)
+
+    def __len__(self) -> int:
+        return len(self.means)
+
+    def pop(self, n: int) -> np.ndarray:
+        """``[n, n_envs]``: the log-probabilities of the ``n`` oldest recorded steps, which are then forgotten."""
+        if not 0 < n <= len(self.means):
+            raise ValueError(f"n must be in [1, {len(self.means)}] (the steps recorded), got {n}")
+        means, actions = np.stack(self.means[:n]), np.stack(self.actions[:n])
+        del self.means[:n], self.actions[:n]
+        return gaussian_log_prob(actions, means, self.two_var, self.log_scale)
+
+
 class MlpPolicyKernels:
     """The fast route for one policy; build it with :meth:`for_policy` (``None`` where it does not apply)."""
 
@@ -105,8 +145,11 @@ class MlpPolicyKernels:
         self.value_net: nn.Linear = policy.value_net  # type: ignore[assignment]
         self.gaussian = type(policy.action_dist) is DiagGaussianDistribution
         self._compiled_step: Any = None  # compiled_losses_and_gradients(), made at its first use
+        # OffPolicyPPO's sb3_offppo.flat_adam.FlatAdam for this policy's optimiser, kept between updates.
+        self.flat_adam: Any = None
         # Set by refresh() before each rollout.
         self._scale = self._two_var = self._log_scale = np.empty(0, dtype=np.float32)
+        self.deferred = DeferredGaussianLogProbs(self._two_var, self._log_scale)
 
     @classmethod
     def for_policy(cls, policy: nn.Module) -> "MlpPolicyKernels | None":
@@ -158,10 +201,20 @@ class MlpPolicyKernels:
                 self._scale = scale.numpy().copy()
                 self._two_var = (2 * scale**2).numpy().copy()
                 self._log_scale = scale.log().numpy().copy()
+        # The steps of this rollout whose log-probabilities act(defer=True) leaves for later (this rollout's scale).
+        self.deferred = DeferredGaussianLogProbs(self._two_var, self._log_scale)
 
-    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def defers_log_probs(self) -> bool:
+        """Whether :meth:`act` can leave the log-probabilities to :attr:`deferred` (a Gaussian policy on the CPU)."""
+        return self.gaussian and self._on_cpu
+
+    def act(self, obs: np.ndarray, defer: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """Sample actions of ``pi(.|obs)`` and their log-probabilities, as ``get_distribution(obs)``'s
-        ``get_actions()`` and ``log_prob`` would (same values, same draws). Call :meth:`refresh` first."""
+        ``get_actions()`` and ``log_prob`` would (same values, same draws). Call :meth:`refresh` first.
+
+        With ``defer`` (where :meth:`defers_log_probs`), the log-probabilities are ``None`` and the step is recorded
+        in :attr:`deferred`, which computes them later for all its steps at once: the same ops on stacked arrays,
+        so the same numbers, without seven numpy calls per step."""
         policy = self.policy
         if not self._on_cpu:
             return self._act_on_device(obs)
@@ -188,17 +241,13 @@ class MlpPolicyKernels:
             hidden = out
         th.addmm(self._acting_head[1], hidden, self._acting_head[0], out=mean_t)
         noise_t.normal_()  # Normal.rsample's draw, of the same size: the same numbers from the generator
-        # loc + eps * scale, then Normal.log_prob's -((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi)),
-        # summed over the action dims; as ufuncs writing in place (half the time of the expression). The
-        # results are new arrays: the buffers are overwritten at the next step.
+        # loc + eps * scale, then (gaussian_log_prob) Normal.log_prob summed over the action dims. The results
+        # are new arrays: the buffers are overwritten at the next step.
         sampled = np.add(mean, np.multiply(noise, self._scale))
-        log_prob = np.subtract(sampled, mean)
-        np.multiply(log_prob, log_prob, out=log_prob)
-        np.negative(log_prob, out=log_prob)
-        np.divide(log_prob, self._two_var, out=log_prob)
-        np.subtract(log_prob, self._log_scale, out=log_prob)
-        np.subtract(log_prob, _LOG_SQRT_2PI_F32, out=log_prob)
-        return sampled, np.add.reduce(log_prob, axis=1)  # ndarray.sum without its Python wrapper
+        if defer:
+            self.deferred.record(mean, sampled)
+            return sampled, None
+        return sampled, gaussian_log_prob(sampled, mean, self._two_var, self._log_scale)
 
     def _make_acting_buffers(self, n: int) -> tuple:
         """Tensors for one batch of ``n`` observations, each with its numpy view where numpy reads or writes it:
@@ -337,7 +386,13 @@ class MlpPolicyKernels:
         minibatch shape, or a new value of a float argument, compiles again). Its fused kernels round
         differently: the losses and gradients equal the eager step's to rounding, not bit for bit."""
         if self._compiled_step is None:
+            # Dynamo's first use switches torch.distributions' argument validation off for the whole process
+            # (torch 2.13, TorchPatcher.patch): put back what it was, so that SB3's route (other models, other
+            # policies) still reports a distribution of NaN parameters.
+            distribution = th.distributions.Distribution
+            validate = distribution._validate_args
             self._compiled_step = th.compile(self.losses_and_gradients, dynamic=False)
+            distribution.set_default_validate_args(validate)
         return self._compiled_step
 
     def evaluate_actions(
@@ -433,17 +488,30 @@ def gaussian_surrogate(
     in its order: the loss and log-probabilities are bit for bit those of ``evaluate_actions`` and the
     surrogate (tests/test_fast_policy.py)."""
     scale = log_std.exp()
-    variance = scale**2
+    variance = scale * scale  # torch's x ** 2 is x * x (its pow kernel's exponent-2 case): the same numbers
     log_scale = scale.log()
     difference = actions - mean
-    log_prob = sum_independent_dims(-(difference**2) / (2 * variance) - log_scale - LOG_SQRT_2PI)
+    log_prob = sum_independent_dims(-(difference * difference) / (2 * variance) - log_scale - LOG_SQRT_2PI)
     # clipped_surrogate, op for op, keeping its terms for the gradient.
     ratio = th.exp(log_prob - old_log_prob)
     unclipped = advantages * ratio
     clipped = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
     loss = -(weights * th.min(unclipped, clipped)).mean()
-    d_log_prob = th.where(unclipped <= clipped, unclipped, 0.0) * weights * (-1 / len(ratio))
+    # A zero tensor rather than the scalar 0.0: where() then makes no tensor of it per call.
+    d_log_prob = th.where(unclipped <= clipped, unclipped, _zero_like(unclipped)) * weights * (-1 / len(ratio))
     return GaussianSurrogate(loss, log_prob, log_scale, d_log_prob, difference, variance)
+
+
+_ZEROS: dict[tuple[th.dtype, th.device], th.Tensor] = {}
+
+
+def _zero_like(tensor: th.Tensor) -> th.Tensor:
+    """A kept 0-dim zero of ``tensor``'s dtype and device."""
+    key = (tensor.dtype, tensor.device)
+    zero = _ZEROS.get(key)
+    if zero is None:
+        zero = _ZEROS[key] = th.zeros((), dtype=tensor.dtype, device=tensor.device)
+    return zero
 
 
 def gaussian_surrogate_backward(
@@ -488,42 +556,12 @@ class FusedAdamStep:
         self.exp_avgs = [state["exp_avg"] for state in states]
         self.exp_avg_sqs = [state["exp_avg_sq"] for state in states]
         self.steps = [state["step"] for state in states]
-        self.kwargs = dict(
-            amsgrad=False,
-            lr=group["lr"],
-            beta1=group["betas"][0],
-            beta2=group["betas"][1],
-            weight_decay=group["weight_decay"],
-            eps=group["eps"],
-            maximize=False,
-            grad_scale=None,
-            found_inf=None,
-        )
+        self.kwargs = fused_adam_kwargs(group)
 
     @classmethod
     def for_optimizer(cls, optimizer: th.optim.Optimizer) -> "FusedAdamStep | None":
-        from torch.optim import optimizer as optimizer_globals
-
-        if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1:
-            return None
-        group = optimizer.param_groups[0]
-        plain = not any(
-            group.get(key) for key in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
-        )
-        if group.get("fused") is not True or not plain or isinstance(group["lr"], th.Tensor):
-            return None
-        if any(isinstance(beta, th.Tensor) for beta in group["betas"]):
-            return None
-        if getattr(optimizer, "grad_scale", None) is not None or getattr(optimizer, "found_inf", None) is not None:
-            return None
-        hooks = (optimizer._optimizer_step_pre_hooks, optimizer._optimizer_step_post_hooks)
-        global_hooks = (optimizer_globals._global_optimizer_pre_hooks, optimizer_globals._global_optimizer_post_hooks)
-        if any(hooks) or any(global_hooks):
-            return None
-        states = [optimizer.state.get(param, {}) for param in group["params"]]
-        if not all("step" in state and "exp_avg" in state for state in states):
-            return None
-        return cls(group, states)
+        found = plain_fused_adam(optimizer)
+        return None if found is None else cls(*found)
 
     def step(self) -> bool:
         """One Adam step; ``False`` (nothing done) if a parameter has no gradient: then use ``optimizer.step()``."""
@@ -533,3 +571,47 @@ class FusedAdamStep:
         th._foreach_add_(self.steps, 1)
         th._fused_adam_(self.params, grads, self.exp_avgs, self.exp_avg_sqs, [], self.steps, **self.kwargs)
         return True
+
+
+def plain_fused_adam(optimizer: th.optim.Optimizer) -> tuple[dict, list[dict]] | None:
+    """``(param group, per-parameter states)`` of an optimiser whose ``step()`` is exactly one call of
+    ``torch._fused_adam_`` (torch 2.13): a plain ``torch.optim.Adam`` with one parameter group, ``fused=True``, no
+    amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor lr or betas, grad scaler or step
+    hooks, and the state of every parameter made by a first ``step()``; ``None`` otherwise."""
+    from torch.optim import optimizer as optimizer_globals
+
+    if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1:
+        return None
+    group = optimizer.param_groups[0]
+    plain = not any(
+        group.get(key) for key in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+    )
+    if group.get("fused") is not True or not plain or isinstance(group["lr"], th.Tensor):
+        return None
+    if any(isinstance(beta, th.Tensor) for beta in group["betas"]):
+        return None
+    if getattr(optimizer, "grad_scale", None) is not None or getattr(optimizer, "found_inf", None) is not None:
+        return None
+    hooks = (optimizer._optimizer_step_pre_hooks, optimizer._optimizer_step_post_hooks)
+    global_hooks = (optimizer_globals._global_optimizer_pre_hooks, optimizer_globals._global_optimizer_post_hooks)
+    if any(hooks) or any(global_hooks):
+        return None
+    states = [optimizer.state.get(param, {}) for param in group["params"]]
+    if not all("step" in state and "exp_avg" in state for state in states):
+        return None
+    return group, states
+
+
+def fused_adam_kwargs(group: dict) -> dict:
+    """The keyword arguments ``Adam.step`` passes ``torch._fused_adam_`` for a :func:`plain_fused_adam` group."""
+    return dict(
+        amsgrad=False,
+        lr=group["lr"],
+        beta1=group["betas"][0],
+        beta2=group["betas"][1],
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=False,
+        grad_scale=None,
+        found_inf=None,
+    )

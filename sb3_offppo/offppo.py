@@ -21,6 +21,7 @@ from torch.nn import functional as F
 from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
 from sb3_offppo.fast_policy import FusedAdamStep, Minibatch, MinibatchLosses, MlpPolicyKernels, with_fused_adam
 from sb3_offppo.fast_policy import clip_grad_norm_ as fast_clip_grad_norm_
+from sb3_offppo.flat_adam import FlatAdam
 from sb3_offppo.objective import (
     TorchDistribution,
     approximate_kl,
@@ -535,90 +536,100 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         kernels = self._fast_policy()
         if kernels is not None:
             kernels.refresh()
+        # A Gaussian MlpPolicy's log mu is computed for the whole rollout at once (the same numbers): the replay
+        # holds NaN in the rollout's rows until then, and writes them before anything reads or pickles it.
+        defer = kernels is not None and kernels.defers_log_probs()
+        if defer:
+            rollout_buffer.defer_log_probs(kernels.deferred)  # type: ignore[union-attr]
 
         callback.on_rollout_start()
         # Counted only after on_rollout_start, where a callback may save the model (the benchmark runner
         # checkpoints there): a model saved then resumes with this rollout's id, not the next one.
         self._n_rollouts += 1
 
-        while n_steps < n_rollout_steps:
-            if self.use_sde and self.sde_sample_freq > 0 and n_steps % self.sde_sample_freq == 0:
-                # Sample a new noise matrix
-                self.policy.reset_noise(env.num_envs)
+        try:
+            while n_steps < n_rollout_steps:
+                if self.use_sde and self.sde_sample_freq > 0 and n_steps % self.sde_sample_freq == 0:
+                    # Sample a new noise matrix
+                    self.policy.reset_noise(env.num_envs)
 
-            if kernels is not None:
-                actions, log_probs = kernels.act(self._last_obs)  # type: ignore[arg-type]
-            else:
-                with th.no_grad():
-                    obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
-                    distribution = self.policy.get_distribution(obs_tensor)
-                    actions_tensor = distribution.get_actions()
-                    log_probs = distribution.log_prob(actions_tensor).cpu().numpy()
-                actions = actions_tensor.cpu().numpy()
-
-            # Rescale and perform action
-            clipped_actions = actions
-            if isinstance(self.action_space, spaces.Box):
-                # The env gets the action in its space's shape, as SB3's policy.forward gives it; the replay
-                # keeps the flat sample, the one log mu was taken of.
-                clipped_actions = actions.reshape(-1, *self.action_space.shape)
-                if self.policy.squash_output:
-                    clipped_actions = self.policy.unscale_action(clipped_actions)
+                if kernels is not None:
+                    actions, log_probs = kernels.act(self._last_obs, defer)  # type: ignore[arg-type]
                 else:
-                    # Clip to the bounds for the env only: the replay keeps the sampled action,
-                    # whose log-probability log mu is the one stored.
-                    # np.clip's values through two ufuncs, without its Python wrappers (about 10 us a step).
-                    clipped_actions = np.minimum(np.maximum(clipped_actions, self.action_space.low), self.action_space.high)
+                    with th.no_grad():
+                        obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
+                        distribution = self.policy.get_distribution(obs_tensor)
+                        actions_tensor = distribution.get_actions()
+                        log_probs = distribution.log_prob(actions_tensor).cpu().numpy()
+                    actions = actions_tensor.cpu().numpy()
 
-            new_obs, rewards, dones, infos = env.step(clipped_actions)
-            self.num_timesteps += env.num_envs
+                # Rescale and perform action
+                clipped_actions = actions
+                if isinstance(self.action_space, spaces.Box):
+                    # The env gets the action in its space's shape, as SB3's policy.forward gives it; the replay
+                    # keeps the flat sample, the one log mu was taken of.
+                    clipped_actions = actions.reshape(-1, *self.action_space.shape)
+                    if self.policy.squash_output:
+                        clipped_actions = self.policy.unscale_action(clipped_actions)
+                    else:
+                        # Clip to the bounds for the env only: the replay keeps the sampled action,
+                        # whose log-probability log mu is the one stored.
+                        # np.clip's values through two ufuncs, without its Python wrappers (about 10 us a step).
+                        low, high = self.action_space.low, self.action_space.high
+                        clipped_actions = np.minimum(np.maximum(clipped_actions, low), high)
 
-            new_original_obs: Any
-            if vec_normalize is not None:
-                new_original_obs = vec_normalize.get_original_obs()
-                original_rewards = vec_normalize.get_original_reward()
-            else:
-                new_original_obs, original_rewards = new_obs, rewards
-            self._check_finite(new_original_obs, original_rewards)
+                new_obs, rewards, dones, infos = env.step(clipped_actions)
+                self.num_timesteps += env.num_envs
 
-            truncated = np.array(
-                [bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos, strict=True)],
-                dtype=bool,
-            )
-            terminated = np.asarray(dones, dtype=bool) & ~truncated
-            terminal_observations: list[Observation | None] = [None] * env.num_envs
-            for idx in np.flatnonzero(truncated):
-                terminal_obs = infos[idx].get("terminal_observation")
-                if terminal_obs is None:
-                    # No terminal observation to bootstrap from: treat as a termination.
-                    truncated[idx], terminated[idx] = False, True
-                    continue
+                new_original_obs: Any
                 if vec_normalize is not None:
-                    terminal_obs = vec_normalize.unnormalize_obs(terminal_obs)
-                terminal_observations[idx] = terminal_obs
+                    new_original_obs = vec_normalize.get_original_obs()
+                    original_rewards = vec_normalize.get_original_reward()
+                else:
+                    new_original_obs, original_rewards = new_obs, rewards
+                self._check_finite(new_original_obs, original_rewards)
 
-            rollout_buffer.add(
-                last_original_obs,  # type: ignore[arg-type]
-                actions,
-                original_rewards,
-                log_probs,
-                terminated,
-                truncated,
-                terminal_observations,
-                next_obs=new_original_obs,  # type: ignore[arg-type]
-                rollout_id=rollout_id,
-            )
-            self._last_obs = new_obs  # type: ignore[assignment]
-            self._last_episode_starts = dones
-            last_original_obs = new_original_obs
+                truncated = np.array(
+                    [bool(done and info.get("TimeLimit.truncated", False)) for done, info in zip(dones, infos, strict=True)],
+                    dtype=bool,
+                )
+                terminated = np.asarray(dones, dtype=bool) & ~truncated
+                terminal_observations: list[Observation | None] = [None] * env.num_envs
+                for idx in np.flatnonzero(truncated):
+                    terminal_obs = infos[idx].get("terminal_observation")
+                    if terminal_obs is None:
+                        # No terminal observation to bootstrap from: treat as a termination.
+                        truncated[idx], terminated[idx] = False, True
+                        continue
+                    if vec_normalize is not None:
+                        terminal_obs = vec_normalize.unnormalize_obs(terminal_obs)
+                    terminal_observations[idx] = terminal_obs
 
-            # Give access to local variables
-            callback.update_locals(locals())
-            if not callback.on_step():
-                return False
+                rollout_buffer.add(
+                    last_original_obs,  # type: ignore[arg-type]
+                    actions,
+                    original_rewards,
+                    log_probs,
+                    terminated,
+                    truncated,
+                    terminal_observations,
+                    next_obs=new_original_obs,  # type: ignore[arg-type]
+                    rollout_id=rollout_id,
+                )
+                self._last_obs = new_obs  # type: ignore[assignment]
+                self._last_episode_starts = dones
+                last_original_obs = new_original_obs
 
-            self._update_info_buffer(infos, dones)
-            n_steps += 1
+                # Give access to local variables
+                callback.update_locals(locals())
+                if not callback.on_step():
+                    return False
+
+                self._update_info_buffer(infos, dones)
+                n_steps += 1
+        finally:
+            # However the loop ends (done, a callback's stop, an exception), every row gets its log mu.
+            rollout_buffer.flush_log_probs()
 
         callback.update_locals(locals())
         callback.on_rollout_end()
@@ -668,6 +679,13 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         if isinstance(obs, dict):
             return {key: value.reshape(leading, *value.shape[2:]) for key, value in obs.items()}
         return obs.reshape(leading, *obs.shape[2:])
+
+    def _split_obs(self, obs: th.Tensor | TensorDict) -> list[th.Tensor] | list[TensorDict]:
+        """``obs`` (a tensor or dict of them) split into minibatches of ``batch_size`` along the first dim."""
+        if isinstance(obs, dict):
+            parts = {key: th.split(value, self.batch_size) for key, value in obs.items()}
+            return [dict(zip(parts, values, strict=True)) for values in zip(*parts.values(), strict=True)]
+        return list(th.split(obs, self.batch_size))
 
     @staticmethod
     def _index_obs(obs: th.Tensor | TensorDict, index: th.Tensor | slice) -> th.Tensor | TensorDict:
@@ -852,7 +870,11 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         entropy_in_graph = self.ent_coef != 0
         # A diagonal Gaussian MlpPolicy: the losses and their gradient with the backward written out, no autograd.
         written_out = kernels is not None and kernels.prepare_gradient_steps(parameters)
+        # The written-out route overwrites each .grad in place, so the gradients, parameters and Adam state can be
+        # views of one flat tensor each: the clip and the Adam step as a few ops instead of a few per tensor.
+        flat_adam = None
         if written_out:
+            flat_adam = self._flat_adam(kernels, parameters)  # type: ignore[arg-type]
             losses_and_gradients = (
                 kernels.compiled_losses_and_gradients()  # type: ignore[union-attr]
                 if self.compile_gradient_step
@@ -885,36 +907,36 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 advantages = normalize_advantages_by_minibatch(
                     advantages, self.batch_size, weights if centre_on_weighted_mean else None
                 )
+            # The epoch's minibatches as views, split once per epoch rather than sliced per step.
+            minibatches = zip(
+                self._split_obs(observations),
+                *(th.split(tensor, self.batch_size) for tensor in (actions, old_log_prob, advantages)),
+                *(th.split(tensor, self.batch_size) for tensor in (weights, returns, old_values)),
+                strict=True,
+            )
             # The epoch's log pi, detached, in minibatch order: its statistics after the epoch.
-            epoch_log_prob = th.empty_like(old_log_prob)
-            n_seen = 0
-            for start in range(0, n_samples, self.batch_size):
-                minibatch = slice(start, start + self.batch_size)
-                data = Minibatch(
-                    self._index_obs(observations, minibatch),  # type: ignore[arg-type]
-                    actions[minibatch],
-                    old_log_prob[minibatch],
-                    advantages[minibatch],
-                    weights[minibatch],
-                    returns[minibatch],
-                    old_values[minibatch],
-                )
+            epoch_log_probs: list[th.Tensor] = []
+            for start, fields in zip(range(0, n_samples, self.batch_size), minibatches, strict=True):
+                data = Minibatch(*fields)
                 if written_out:
+                    # Computed without autograd: nothing to detach.
                     step = losses_and_gradients(data, clip_range, clip_range_vf, self.vf_coef, self.ent_coef)
+                    policy_loss, value_loss, entropy_loss, log_prob, loss = step
                 else:
                     step = self._minibatch_losses(evaluate_actions, data, clip_range, clip_range_vf, entropy_in_graph)
-                policy_loss, value_loss, entropy_loss, log_prob, loss = step
+                    loss = step.loss  # backpropagated below
+                    policy_loss, value_loss, entropy_loss, log_prob = (tensor.detach() for tensor in step[:4])
 
-                losses["policy_gradient_loss"].append(policy_loss.detach())
-                losses["value_loss"].append(value_loss.detach())
-                losses["entropy_loss"].append(entropy_loss.detach())
-                epoch_log_prob[minibatch] = log_prob.detach()
-                n_seen = min(start + self.batch_size, n_samples)
+                losses["policy_gradient_loss"].append(policy_loss)
+                losses["value_loss"].append(value_loss)
+                losses["entropy_loss"].append(entropy_loss)
+                epoch_log_probs.append(log_prob)
 
                 if self.target_kl is not None:
                     with th.no_grad():
                         # PPO's estimator of KL(pi_old || pi) (SB3 issue #417), weighted by w: the actions come
                         # from mu, not pi_old.
+                        minibatch = slice(start, start + self.batch_size)
                         approx_kl = approximate_kl(log_prob, old_log_prob[minibatch], epoch_kl_weights[minibatch])
                     if approx_kl.item() > 1.5 * self.target_kl:
                         continue_training = False
@@ -925,18 +947,26 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 if not written_out:
                     self.policy.optimizer.zero_grad()
                     loss.backward()
-                clip_grad_norm_(parameters, self.max_grad_norm)
-                if adam_step is None or not adam_step.step():
-                    self.policy.optimizer.step()
-                    # The optimiser's state exists after its first step: from then on its kernel alone.
-                    adam_step = FusedAdamStep.for_optimizer(self.policy.optimizer) if kernels is not None else None
+                if flat_adam is not None:
+                    flat_adam.clip_grad_norm_(self.max_grad_norm)
+                    flat_adam.step()
+                else:
+                    clip_grad_norm_(parameters, self.max_grad_norm)
+                    if adam_step is None or not adam_step.step():
+                        self.policy.optimizer.step()
+                        # The optimiser's state exists after its first step: from then on its kernel alone (on
+                        # the flat layout for the written-out route).
+                        adam_step = FusedAdamStep.for_optimizer(self.policy.optimizer) if kernels is not None else None
+                        if written_out:
+                            flat_adam = self._flat_adam(kernels, parameters)  # type: ignore[arg-type]
 
             # Per-minibatch approximate KL and clip fraction of this epoch (the minibatches seen, the one that
             # stopped it included), as SB3's PPO appends them at each step. PPO reports the last epoch's KL.
             with th.no_grad():
-                seen = slice(0, n_seen)
-                log_ratio_terms = approximate_kl_terms(epoch_log_prob[seen], old_log_prob[seen], epoch_kl_weights[seen])
-                ratio = th.exp(epoch_log_prob[seen] - old_log_prob[seen])
+                epoch_log_prob = th.cat(epoch_log_probs)
+                seen = slice(0, len(epoch_log_prob))
+                log_ratio_terms = approximate_kl_terms(epoch_log_prob, old_log_prob[seen], epoch_kl_weights[seen])
+                ratio = th.exp(epoch_log_prob - old_log_prob[seen])
                 clipped = (th.abs(ratio - 1) > clip_range).float()
                 losses["approx_kl"] = list(minibatch_means(log_ratio_terms, self.batch_size))
                 losses["clip_fraction"].extend(minibatch_means(clipped, self.batch_size))
@@ -945,6 +975,15 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             if not continue_training:
                 break
         return losses, loss
+
+    def _flat_adam(self, kernels: MlpPolicyKernels, parameters: list[th.nn.Parameter]) -> FlatAdam | None:
+        """The optimiser on its flat layout (sb3_offppo/flat_adam.py), kept on ``kernels`` between updates, or
+        ``None``. Laying it out moves the parameters' storage, so the written-out route's weight views are taken
+        again after it."""
+        kernels.flat_adam = FlatAdam.for_optimizer(self.policy.optimizer, kernels.flat_adam)
+        if kernels.flat_adam is not None and not kernels.prepare_gradient_steps(parameters):
+            return None
+        return kernels.flat_adam
 
     def _minibatch_losses(
         self,

@@ -1,5 +1,7 @@
 """The behaviour-aware replay: FIFO wrap-around, segments, truncation data, VecNormalize, Dict observations."""
 
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -246,3 +248,89 @@ def test_stratified_segment_length_must_divide_the_rollout() -> None:
     fill(buffer, 8)
     with pytest.raises(ValueError, match="segment length"):
         buffer.segment_starts_stratified(3, 8, 2)
+
+
+class _LogMuSource:
+    """Stands in for the acting route's deferred log mu: step t's log mu is -t, handed out oldest first."""
+
+    def __init__(self, n_envs: int) -> None:
+        self.n_envs, self.recorded, self.popped = n_envs, [], 0
+
+    def record(self, t: int) -> None:
+        self.recorded.append(np.full(self.n_envs, -t, dtype=np.float32))
+
+    def pop(self, n: int) -> np.ndarray:
+        out, self.recorded = np.stack(self.recorded[:n]), self.recorded[n:]
+        self.popped += 1
+        return out
+
+
+def fill_deferred(buffer: BehaviourReplayBuffer, source: _LogMuSource, n: int, start: int = 0) -> None:
+    """fill()'s steps, with log mu left to ``source``."""
+    n_envs = buffer.n_envs
+    for t in range(start, start + n):
+        source.record(t)
+        obs = np.array([[t, e] for e in range(n_envs)], dtype=np.float32)
+        buffer.add(
+            obs,
+            np.full((n_envs, 1), t, dtype=np.float32),
+            10.0 * t + np.arange(n_envs),
+            None,
+            np.zeros(n_envs, bool),
+            np.zeros(n_envs, bool),
+            [None] * n_envs,
+            obs + np.array([1, 0], dtype=np.float32),
+            rollout_id=t // 4,
+        )
+
+
+def test_deferred_log_mu_is_nan_until_flushed_then_the_sources() -> None:
+    buffer = BehaviourReplayBuffer(8 * 2, OBS, ACT, n_envs=2)
+    with pytest.raises(ValueError, match="behaviour_log_prob is None"):
+        fill_deferred(buffer, _LogMuSource(2), 1)
+    buffer = BehaviourReplayBuffer(8 * 2, OBS, ACT, n_envs=2)
+    fill(buffer, 2)  # log mu given
+    source = _LogMuSource(2)
+    buffer.defer_log_probs(source)
+    fill_deferred(buffer, source, 3, start=2)
+    assert np.isnan(buffer.behaviour_log_probs[2:5]).all()  # never a stale or made-up value
+    np.testing.assert_array_equal(buffer.behaviour_log_probs[:2, 0], [0, -1])
+    buffer.flush_log_probs()
+    np.testing.assert_array_equal(buffer.behaviour_log_probs[:5], -np.tile(np.arange(5)[:, None], (1, 2)))
+    buffer.flush_log_probs()  # nothing pending: nothing done
+    assert source.popped == 1
+    # Sampling writes them first.
+    fill_deferred(buffer, source, 2, start=5)
+    segments = buffer.sample_segments(np.array([0]), np.array([1]), length=7, current_rollout=1)
+    np.testing.assert_array_equal(segments.behaviour_log_probs.numpy()[:, 0], -np.arange(7))
+
+
+def test_deferred_rows_are_flushed_before_the_ring_overwrites_them() -> None:
+    buffer = BehaviourReplayBuffer(4, OBS, ACT, n_envs=1)
+    source = _LogMuSource(1)
+    buffer.defer_log_probs(source)
+    fill_deferred(buffer, source, 10)  # 10 steps through 4 rows, never flushed by hand
+    buffer.flush_log_probs()
+    segments = buffer.sample_segments(np.array([0]), np.array([0]), length=4, current_rollout=2)
+    np.testing.assert_array_equal(segments.observations[..., 0].numpy()[:, 0], np.arange(6, 10))
+    np.testing.assert_array_equal(segments.behaviour_log_probs.numpy()[:, 0], -np.arange(6, 10))
+
+
+def test_a_pickled_replay_holds_every_log_mu_and_old_pickles_still_load() -> None:
+    buffer = BehaviourReplayBuffer(8, OBS, ACT, n_envs=1)
+    source = _LogMuSource(1)
+    buffer.defer_log_probs(source)
+    fill_deferred(buffer, source, 5)
+    copy = pickle.loads(pickle.dumps(buffer))
+    np.testing.assert_array_equal(copy.behaviour_log_probs[:5, 0], -np.arange(5))
+    np.testing.assert_array_equal(buffer.behaviour_log_probs[:5, 0], -np.arange(5))  # flushed, not only copied
+    with pytest.raises(ValueError, match="behaviour_log_prob is None"):  # the source is not pickled
+        fill_deferred(copy, _LogMuSource(1), 1, start=5)
+    # A replay pickled before deferred log mu existed: no such attributes in its state.
+    state = BehaviourReplayBuffer(8, OBS, ACT, n_envs=1).__getstate__()
+    del state["_deferred"], state["_deferred_rows"]
+    old = BehaviourReplayBuffer.__new__(BehaviourReplayBuffer)
+    old.__setstate__(state)
+    fill(old, 3)
+    old.flush_log_probs()
+    np.testing.assert_array_equal(old.behaviour_log_probs[:3, 0], [0, -1, -2])

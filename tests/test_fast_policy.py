@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor
@@ -22,10 +23,12 @@ from stable_baselines3.common.utils import obs_as_tensor
 
 from sb3_offppo import OffPolicyPPO
 from sb3_offppo.fast_policy import (
+    DeferredGaussianLogProbs,
     FusedAdamStep,
     Minibatch,
     MlpPolicyKernels,
     clip_grad_norm_,
+    gaussian_log_prob,
     gaussian_surrogate,
     gaussian_surrogate_backward,
     with_fused_adam,
@@ -553,6 +556,8 @@ def test_the_compiled_gradient_step_learns_as_the_eager_one_and_saves(tmp_path: 
         models.append(model)
     eager, compiled_model = models
     assert compiled_model._kernels._compiled_step is not None and eager._kernels._compiled_step is None
+    # Compiling left torch.distributions' argument validation as it was (dynamo switches it off process-wide).
+    assert th.distributions.Distribution._validate_args is True
     for a, b in zip(compiled_model.policy.parameters(), eager.policy.parameters(), strict=True):
         th.testing.assert_close(a, b, rtol=0, atol=1e-5)
     for key in ("approx_kl", "clip_fraction", "policy_gradient_loss", "value_loss", "kl_pi_old_pi_new"):
@@ -561,3 +566,83 @@ def test_the_compiled_gradient_step_learns_as_the_eager_one_and_saves(tmp_path: 
     loaded = OffPolicyPPO.load(tmp_path / "model.zip")
     for a, b in zip(loaded.policy.parameters(), compiled_model.policy.parameters(), strict=True):
         assert th.equal(a, b)
+
+
+@pytest.mark.parametrize("action_dim, n_envs", [(1, 1), (3, 2), (8, 1), (17, 3)])
+def test_deferred_log_probs_are_the_per_step_ones_bit_for_bit(action_dim: int, n_envs: int) -> None:
+    rng = np.random.default_rng(action_dim)
+    scale = np.exp(0.3 * rng.standard_normal(action_dim)).astype(np.float32)
+    two_var, log_scale = (2 * scale * scale).astype(np.float32), np.log(scale).astype(np.float32)
+    means = [rng.standard_normal((n_envs, action_dim)).astype(np.float32) for _ in range(50)]
+    actions = [m + scale * rng.standard_normal((n_envs, action_dim)).astype(np.float32) for m in means]
+    per_step = [gaussian_log_prob(a, m, two_var, log_scale) for a, m in zip(actions, means, strict=True)]
+    deferred = DeferredGaussianLogProbs(two_var, log_scale)
+    buffer = np.empty_like(means[0])
+    for mean, action in zip(means, actions, strict=True):
+        buffer[:] = mean  # act()'s mean buffer: overwritten at the next step, so record() must copy it
+        deferred.record(buffer, action)
+    buffer[:] = np.nan
+    assert len(deferred) == 50
+    got = np.concatenate([deferred.pop(20), deferred.pop(30)])
+    assert got.shape == (50, n_envs) and got.dtype == np.float32
+    np.testing.assert_array_equal(got, np.stack(per_step))
+    # And torch's Normal.log_prob, summed over the action dims.
+    expected = th.distributions.Normal(th.as_tensor(np.stack(means)), th.as_tensor(scale)).log_prob(
+        th.as_tensor(np.stack(actions))
+    )
+    np.testing.assert_allclose(got, expected.sum(-1).numpy(), rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="n must be in"):
+        deferred.pop(1)
+
+
+def test_deferred_log_mu_gives_the_replay_and_the_updates_of_per_step_log_mu(monkeypatch: pytest.MonkeyPatch) -> None:
+    deferred = _model("gaussian", n_envs=2)
+    deferred.learn(256)
+    assert deferred._fast_policy().defers_log_probs()
+    monkeypatch.setattr(MlpPolicyKernels, "defers_log_probs", lambda self: False)
+    per_step = _model("gaussian", n_envs=2)
+    per_step.learn(256)
+    np.testing.assert_array_equal(deferred.replay_buffer.behaviour_log_probs, per_step.replay_buffer.behaviour_log_probs)
+    assert np.isfinite(deferred.replay_buffer.behaviour_log_probs).all()
+    for a, b in zip(deferred.policy.parameters(), per_step.policy.parameters(), strict=True):
+        assert th.equal(a, b)
+
+
+class _SaveReplayAtStep(BaseCallback):
+    """Saves the replay in the middle of a rollout, then stops training (or raises) a few steps later."""
+
+    def __init__(self, path: pathlib.Path, end: str) -> None:
+        super().__init__()
+        self.path, self.end = path, end
+
+    def _on_step(self) -> bool:
+        if self.n_calls == 40:  # the first rollout (64 steps) has stored 40 of its steps
+            self.model.save_replay_buffer(self.path)
+        if self.n_calls == 50:
+            if self.end == "raise":
+                raise RuntimeError("a callback failed")
+            return False
+        return True
+
+
+@pytest.mark.parametrize("end", ["stop", "raise"])
+def test_a_replay_saved_or_left_mid_rollout_has_every_log_mu(tmp_path: pathlib.Path, end: str) -> None:
+    model = _model("gaussian")
+    callback = _SaveReplayAtStep(tmp_path / "replay.pkl", end)
+    if end == "raise":
+        with pytest.raises(RuntimeError, match="a callback failed"):
+            model.learn(256, callback=callback)
+    else:
+        model.learn(256, callback=callback)
+    replay = model.replay_buffer
+    assert replay.size() == 50 and np.isfinite(replay.behaviour_log_probs[:50]).all()
+    saved = OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=16)
+    saved.load_replay_buffer(tmp_path / "replay.pkl", truncate_last_traj=False)
+    assert saved.replay_buffer.size() == 40
+    np.testing.assert_array_equal(saved.replay_buffer.behaviour_log_probs[:40], replay.behaviour_log_probs[:40])
+    # They are the policy's log-probabilities of the stored actions (that rollout's policy: the first update
+    # happened at step 64, after these steps).
+    reference = _model("gaussian")
+    reference.use_fast_policy = False
+    reference.learn(40)
+    np.testing.assert_allclose(replay.behaviour_log_probs[:40], reference.replay_buffer.behaviour_log_probs[:40], **TOL)
