@@ -54,6 +54,7 @@ import sb3_offppo.fast_policy as fast_policy
 import sb3_offppo.offppo as offppo_module
 from benchmarks.envs import algo_class, make_env, preprocess_hyperparams
 from benchmarks.grid_spec import load_grid
+from benchmarks.provenance import cpu_model
 from sb3_offppo import OffPolicyPPO
 
 RESULTS = Path(__file__).resolve().parent / "results" / "throughput"
@@ -389,6 +390,8 @@ def machine_info() -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "processor": platform.processor(),
+        "cpu": cpu_model(),
+        "torch_cpu_capability": th.backends.cpu.get_cpu_capability(),
         "cpu_count": os.cpu_count(),
         "torch": th.__version__,
         "torch_threads": th.get_num_threads(),
@@ -396,6 +399,13 @@ def machine_info() -> dict[str, Any]:
         "sb3_offppo": sb3_offppo.__version__,
         "numpy": np.__version__,
     }
+
+
+def _cpu_label(machine: dict[str, Any]) -> str:
+    # Sections measured before the CPU was recorded say so: numbers compare only within one CPU.
+    if "cpu" not in machine:
+        return "CPU not recorded"
+    return f"{machine['cpu']} ({machine['torch_cpu_capability']})"
 
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:
@@ -422,7 +432,8 @@ def render_markdown(results_dir: Path) -> str:
             f"## {name}",
             "",
             f"Command: `{meta['command']}` ({meta['date']}, {meta['machine']['platform']}, "
-            f"{meta['machine']['cpu_count']} CPUs, torch {meta['machine']['torch']} with 1 thread)",
+            f"{_cpu_label(meta['machine'])}, {meta['machine']['cpu_count']} CPUs, torch {meta['machine']['torch']} "
+            "with 1 thread)",
             "",
         ]
         if name == "ratio":
