@@ -309,6 +309,16 @@ def limit_threads() -> None:
     th.set_num_threads(1)
 
 
+#: Where the hyperparameters were read (an absolute path of the checkout that wrote spec.json): provenance, not
+#: the experiment; ``hyperparams`` holds the values. A run started in one checkout resumes in another.
+PROVENANCE_FIELDS = frozenset({"hyperparams_source"})
+
+
+def different_experiment_fields(stored: dict[str, Any], spec: dict[str, Any]) -> list[str]:
+    """The fields, provenance aside, in which a run folder's ``spec.json`` differs from the spec to run."""
+    return sorted(k for k in (set(stored) | set(spec)) - PROVENANCE_FIELDS if stored.get(k) != spec.get(k))
+
+
 def run_one(
     spec_dict: dict[str, Any],
     results_root: str,
@@ -328,8 +338,8 @@ def run_one(
     run_dir.mkdir(parents=True, exist_ok=True)
     if (run_dir / "spec.json").exists():
         stored = read_json(run_dir / "spec.json")
-        if stored != spec.to_dict():
-            diff = sorted(k for k in set(stored) | set(spec.to_dict()) if stored.get(k) != spec.to_dict().get(k))
+        diff = different_experiment_fields(stored, spec.to_dict())
+        if diff:
             raise ValueError(f"{run_dir} holds a different experiment (fields {diff} differ); move it away to rerun")
     else:
         atomic_write_json(run_dir / "spec.json", spec.to_dict())

@@ -427,6 +427,9 @@ def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     (run_dir / "spec.json").unlink()
     assert "stop requested" in training.run_one(spec.to_dict(), str(tmp_path / "results"))
     assert storage.run_status(run_dir) == ("new", 0)
+    # The same experiment written by another checkout (hyperparams read from another path) is not refused.
+    storage.atomic_write_json(run_dir / "spec.json", {**spec.to_dict(), "hyperparams_source": "/elsewhere/ppo.yml:X"})
+    assert "stop requested" in training.run_one(spec.to_dict(), str(tmp_path / "results"))
 
 
 def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
