@@ -16,9 +16,9 @@ as torch's).
 It applies only where it is exactly SB3's computation: the class is ``ActorCriticPolicy`` itself, the
 observation space a non-image ``Box`` through ``FlattenExtractor``, the extractor SB3's ``MlpExtractor`` of
 ``Linear`` layers and ``Tanh``/``ReLU`` activations, and no hooks. Anything else (a custom policy, CNN or
-dict observations, other activations) keeps SB3's own methods. The Gaussian head is used for
-``DiagGaussianDistribution``; other distributions (gSDE, Categorical, MultiCategorical, Bernoulli) take SB3's
-head on the fast latent features.
+dict observations, other activations) keeps SB3's own methods. When acting, ``DiagGaussianDistribution`` and SB3's
+Categorical, MultiCategorical, Bernoulli and gSDE heads sample as functions (the same draws and values as the
+distribution objects); any other distribution takes SB3's head on the fast latent features.
 """
 
 import math
@@ -28,7 +28,14 @@ import numpy as np
 import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
-from stable_baselines3.common.distributions import DiagGaussianDistribution, sum_independent_dims
+from stable_baselines3.common.distributions import (
+    BernoulliDistribution,
+    CategoricalDistribution,
+    DiagGaussianDistribution,
+    MultiCategoricalDistribution,
+    StateDependentNoiseDistribution,
+    sum_independent_dims,
+)
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import FlattenExtractor, MlpExtractor
@@ -93,6 +100,44 @@ def _forward(layers: list, x: th.Tensor) -> th.Tensor:
     return x
 
 
+def categorical_sample(logits: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """Actions ``[n]`` and log-probabilities ``[n]`` of ``Categorical(logits=logits).sample()`` and ``.log_prob``, op
+    for op as torch 2.13 computes them (``logits - logsumexp``, ``softmax``, ``multinomial(probs, 1, True)``, a
+    ``gather``): the same numbers and the same draw, without the object and its argument checks."""
+    normalized = logits - logits.logsumexp(dim=-1, keepdim=True)
+    actions = th.multinomial(F.softmax(normalized, dim=-1), 1, True).T.reshape(-1)
+    return actions, normalized.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+
+
+def _multi_categorical_sampler(action_dims: list[int]) -> Any:
+    def sample(logits: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """SB3's ``MultiCategoricalDistribution``: one :func:`categorical_sample` per split of the logits, drawn in
+        order, actions stacked ``[n, len(action_dims)]`` and log-probabilities summed."""
+        drawn = [categorical_sample(split) for split in th.split(logits, action_dims, dim=1)]
+        actions = th.stack([actions for actions, _ in drawn], dim=1)
+        return actions, th.stack([log_prob for _, log_prob in drawn], dim=1).sum(dim=1)
+
+    return sample
+
+
+def bernoulli_sample(logits: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """SB3's ``BernoulliDistribution``: ``bernoulli(sigmoid(logits))`` and ``-binary_cross_entropy_with_logits``
+    summed over the dims, as ``Bernoulli(logits=logits)``'s ``sample`` and ``log_prob`` (torch 2.13)."""
+    actions = th.bernoulli(th.sigmoid(logits))
+    return actions, (-F.binary_cross_entropy_with_logits(logits, actions, reduction="none")).sum(dim=1)
+
+
+def _discrete_head(action_dist: Any) -> Any:
+    """The sampling function for SB3's discrete distributions, ``None`` for any other."""
+    if type(action_dist) is CategoricalDistribution:
+        return categorical_sample
+    if type(action_dist) is MultiCategoricalDistribution:
+        return _multi_categorical_sampler(list(action_dist.action_dims))
+    if type(action_dist) is BernoulliDistribution:
+        return bernoulli_sample
+    return None
+
+
 def gaussian_log_prob(actions: np.ndarray, mean: np.ndarray, two_var: np.ndarray, log_scale: np.ndarray) -> np.ndarray:
     """``Normal(mean, scale).log_prob(actions)`` summed over the last (action) dim, as torch computes it in float32:
     ``-((a - loc) ** 2) / (2 var) - log(scale) - log(sqrt(2 pi))``, op for op as numpy ufuncs writing in place (half
@@ -144,6 +189,10 @@ class MlpPolicyKernels:
         self.action_net: nn.Linear = policy.action_net  # type: ignore[assignment]
         self.value_net: nn.Linear = policy.value_net  # type: ignore[assignment]
         self.gaussian = type(policy.action_dist) is DiagGaussianDistribution
+        # Categorical, MultiCategorical, Bernoulli and gSDE heads sample without distribution objects too.
+        linear_head = type(policy.action_net) is nn.Linear
+        self.discrete_head = _discrete_head(policy.action_dist) if linear_head else None
+        self.gsde = linear_head and type(policy.action_dist) is StateDependentNoiseDistribution
         self._compiled_step: Any = None  # compiled_losses_and_gradients(), made at its first use
         # OffPolicyPPO's sb3_offppo.flat_adam.FlatAdam for this policy's optimiser, kept between updates.
         self.flat_adam: Any = None
@@ -195,6 +244,10 @@ class MlpPolicyKernels:
         self._acting_head = (self.action_net.weight.detach().t(), self.action_net.bias.detach())
         self._on_cpu = self.policy.device.type == "cpu"  # policy.device walks the parameters: not per step
         self._acting_buffers: dict[int, tuple] = {}  # by batch size (n_envs), made at the first step
+        if self.gsde:
+            with th.inference_mode():
+                distribution = self.policy.action_dist
+                self._gsde_std_squared = distribution.get_std(self.policy.log_std) ** 2  # type: ignore[attr-defined]
         if self.gaussian:
             with th.inference_mode():
                 scale = self.policy.log_std.exp()  # ones_like(mean) * exp(log_std): the same values per row
@@ -218,8 +271,9 @@ class MlpPolicyKernels:
         policy = self.policy
         if not self._on_cpu:
             return self._act_on_device(obs)
-        if not self.gaussian:
-            # preprocess_obs (float) and FlattenExtractor, in numpy: the same float32 values as torch's .float().
+        if not (self.gaussian or self.gsde or self.discrete_head is not None):
+            # Any other head: the latent here, SB3's distribution head on it. preprocess_obs (float) and
+            # FlattenExtractor, in numpy: the same float32 values as torch's .float().
             features = np.asarray(obs).reshape(len(obs), -1).astype(np.float32)
             with th.inference_mode():
                 distribution = policy._get_action_dist_from_latent(_forward(self.pi_layers, th.from_numpy(features)))
@@ -240,6 +294,13 @@ class MlpPolicyKernels:
                 activation_(out)
             hidden = out
         th.addmm(self._acting_head[1], hidden, self._acting_head[0], out=mean_t)
+        if self.discrete_head is not None:
+            # The head's output is the logits: the distribution's sample and log_prob as functions, into new tensors.
+            actions_t, log_prob_t = self.discrete_head(mean_t)
+            return actions_t.numpy(), log_prob_t.numpy()
+        if self.gsde:
+            actions_t, log_prob_t = self._gsde_sample(hidden, mean_t)
+            return actions_t.numpy(), log_prob_t.numpy()
         noise_t.normal_()  # Normal.rsample's draw, of the same size: the same numbers from the generator
         # loc + eps * scale, then (gaussian_log_prob) Normal.log_prob summed over the action dims. The results
         # are new arrays: the buffers are overwritten at the next step.
@@ -248,6 +309,19 @@ class MlpPolicyKernels:
             self.deferred.record(mean, sampled)
             return sampled, None
         return sampled, gaussian_log_prob(sampled, mean, self._two_var, self._log_scale)
+
+    def _gsde_sample(self, latent: th.Tensor, mean: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """SB3 2.9.2's ``StateDependentNoiseDistribution`` (no squashing: such a policy keeps SB3's methods), op for op:
+        ``proba_distribution``'s ``Normal(mean, sqrt(latent**2 @ std**2 + eps))``, ``sample``'s ``mean +
+        get_noise(latent)`` (SB3's own method: the exploration matrices of the last ``reset_noise``) and
+        ``Normal.log_prob`` summed over the action dims; ``get_std(log_std) ** 2`` is taken once per rollout."""
+        distribution = self.policy.action_dist
+        with th.no_grad():  # the exploration matrices carry log_std's graph (rsample)
+            variance = th.mm(latent**2, self._gsde_std_squared)
+            scale = th.sqrt(variance + distribution.epsilon)  # type: ignore[attr-defined]
+            actions = mean + distribution.get_noise(latent)  # type: ignore[attr-defined]
+            log_prob = -((actions - mean) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+        return actions, log_prob.sum(dim=1)
 
     def _make_acting_buffers(self, n: int) -> tuple:
         """Tensors for one batch of ``n`` observations, each with its numpy view where numpy reads or writes it:

@@ -42,11 +42,37 @@ from sb3_offppo.objective import (
 
 TOL = dict(rtol=0, atol=1e-6)
 
+
+class _BoxObsEnv(gym.Env):
+    """A vector observation with any action space (SB3's identity envs observe their action space)."""
+
+    def __init__(self, action_space: spaces.Space) -> None:
+        self.observation_space = spaces.Box(-5, 5, (3,), np.float32)
+        self.action_space = action_space
+        self._t = 0
+
+    def _obs(self) -> np.ndarray:
+        return self.np_random.uniform(-5, 5, 3).astype(np.float32)  # the env's seeded generator
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self._t += 1
+        reward = float(np.sum(action)) / 10
+        return self._obs(), reward, False, self._t >= 20, {}
+
+
 CASES = {
     "gaussian": ("Pendulum-v1", {}),
+    "multicategorical": (lambda: _BoxObsEnv(spaces.MultiDiscrete([3, 2, 4])), {}),
+    "bernoulli": (lambda: _BoxObsEnv(spaces.MultiBinary(3)), {}),
     "gaussian_relu_wide": ("Pendulum-v1", {"policy_kwargs": {"activation_fn": th.nn.ReLU, "net_arch": [32, 16]}}),
     "gaussian_separate_extractors": ("Pendulum-v1", {"policy_kwargs": {"share_features_extractor": False}}),
     "gsde": ("Pendulum-v1", {"use_sde": True}),
+    "gsde_expln_shared_std": ("Pendulum-v1", {"use_sde": True, "policy_kwargs": {"use_expln": True, "full_std": False}}),
     "categorical": ("CartPole-v1", {}),
 }
 
@@ -150,7 +176,10 @@ def test_evaluate_actions_gives_sb3s_values_log_probs_entropy_and_gradients(case
         ("gaussian", {"advantage_normalization": "weighted", "batch_size": 20}),
         ("gaussian", {"target_kl": 1e-6}),  # early stop: the check needs the KL before each step
         ("gsde", {}),
+        ("gsde", {"sde_sample_freq": 4, "n_envs": 2}),  # noise resampled mid-rollout; one matrix per env
         ("categorical", {"ent_coef": 0.01}),
+        ("multicategorical", {}),
+        ("bernoulli", {}),
     ],
 )
 def test_learning_with_the_fast_route_matches_learning_without_it(case: str, kwargs: dict) -> None:
