@@ -100,6 +100,11 @@ def _forward(layers: list, x: th.Tensor) -> th.Tensor:
     return x
 
 
+def normal_log_prob(value: th.Tensor, loc: th.Tensor, scale: th.Tensor) -> th.Tensor:
+    """``torch.distributions.Normal(loc, scale).log_prob(value)`` of torch 2.13, op for op, without the object."""
+    return -((value - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+
+
 def categorical_sample(logits: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
     """Actions ``[n]`` and log-probabilities ``[n]`` of ``Categorical(logits=logits).sample()`` and ``.log_prob``, op
     for op as torch 2.13 computes them (``logits - logsumexp``, ``softmax``, ``multinomial(probs, 1, True)``, a
@@ -320,7 +325,7 @@ class MlpPolicyKernels:
             variance = th.mm(latent**2, self._gsde_std_squared)
             scale = th.sqrt(variance + distribution.epsilon)  # type: ignore[attr-defined]
             actions = mean + distribution.get_noise(latent)  # type: ignore[attr-defined]
-            log_prob = -((actions - mean) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+            log_prob = normal_log_prob(actions, mean, scale)
         return actions, log_prob.sum(dim=1)
 
     def _make_acting_buffers(self, n: int) -> tuple:
@@ -484,8 +489,7 @@ class MlpPolicyKernels:
             return values, distribution.log_prob(actions), distribution.entropy()
         mean = F.linear(latent_pi, self.action_net.weight, self.action_net.bias)
         scale = th.ones_like(mean) * policy.log_std.exp()
-        log_scale = scale.log()
-        log_prob = -((actions - mean) ** 2) / (2 * scale**2) - log_scale - LOG_SQRT_2PI
+        log_prob = normal_log_prob(actions, mean, scale)
         with th.set_grad_enabled(entropy_with_grad and th.is_grad_enabled()):
             entropy = 0.5 + 0.5 * math.log(2 * math.pi) + th.log(scale)
         return values, sum_independent_dims(log_prob), sum_independent_dims(entropy)

@@ -978,10 +978,11 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
     def _flat_adam(self, kernels: MlpPolicyKernels, parameters: list[th.nn.Parameter]) -> FlatAdam | None:
         """The optimiser on its flat layout (sb3_offppo/flat_adam.py), kept on ``kernels`` between updates, or
-        ``None``. Laying it out moves the parameters' storage, so the written-out route's weight views are taken
-        again after it."""
-        kernels.flat_adam = FlatAdam.for_optimizer(self.policy.optimizer, kernels.flat_adam)
-        if kernels.flat_adam is not None and not kernels.prepare_gradient_steps(parameters):
+        ``None``. Laying it out anew moves the parameters' storage, so then the written-out route's weight views
+        are taken again; a layout kept from the last update leaves them as they are."""
+        previous = kernels.flat_adam
+        kernels.flat_adam = FlatAdam.for_optimizer(self.policy.optimizer, previous)
+        if kernels.flat_adam not in (None, previous) and not kernels.prepare_gradient_steps(parameters):
             return None
         return kernels.flat_adam
 
