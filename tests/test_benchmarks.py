@@ -108,6 +108,40 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
         needed = open_choices if spec.hyperparams.get("lr_adaptation") is not None else open_choices - step_size_arguments
         assert needed <= set(spec.hyperparams), (spec.variant, sorted(needed - set(spec.hyperparams)))
         assert {"replay_rollouts", "buffer_size"} & set(spec.hyperparams), spec.variant
+
+
+#: Pins added to grid files after some of their runs had started (each grid's comment says so). Those runs'
+#: spec.json lacks the key; they ran with this value, the class default of the time. A later pin to null
+#: ("off", or an argument that did not exist yet) is accepted the same way.
+LATER_PINS: dict[str, Any] = {"advantage_normalization": "unweighted", "lr_bounds": [1.0e-6, 1.0e-2]}
+
+
+def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
+    """A change to a hyperparameter file or a grid may not silently change what a committed run stands for.
+
+    Every run folder under benchmarks/results (finished or in progress) must hold the experiment that its
+    grid file, read against today's hyperparameter files, would run: a rerun or a resume trains the same thing,
+    and the report's labels describe what was trained.
+    """
+    resolved: dict[str, dict[str, Any]] = {}
+    for grid in sorted((REPO / "benchmarks" / "grids").glob("*.yml")):
+        data, specs = grid_spec.load_grid(grid)
+        resolved.update({s.run_dir: s.to_dict() for s in specs})
+    results = REPO / "benchmarks" / "results"
+    checked, differing = 0, []
+    for stored_path in sorted(results.rglob("spec.json")):
+        run_dir = stored_path.parent.relative_to(results).as_posix()
+        if run_dir == "ablations_short/evidence_all_diverges":  # a diverged run's files kept as evidence
+            continue
+        assert run_dir in resolved, f"{run_dir}: no grid file resolves to this run folder"
+        stored, spec = json.loads(stored_path.read_text()), resolved[run_dir]
+        for key, value in spec["hyperparams"].items():
+            if key not in stored["hyperparams"] and (value is None or LATER_PINS.get(key) == value):
+                stored["hyperparams"][key] = value
+        if training.different_experiment_fields(stored, spec):
+            differing.append((run_dir, training.different_experiment_fields(stored, spec)))
+        checked += 1
+    assert checked >= 380 and not differing, differing[:5]
     if data["name"] == "main":
         assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}
         assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5
