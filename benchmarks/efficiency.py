@@ -7,7 +7,9 @@
   target. ``None`` if it never does within the runs' budget.
 - **Ratio**: the reference's budget divided by the steps to target; with a 95% percentile-bootstrap interval over
   seeds (seeds resampled with replacement; a resample whose curve never reaches the target counts as ratio 0, so a
-  lower bound of 0 reads "may not reach it").
+  lower bound of 0 reads "may not reach it"). A curve at or above the target at step 0 (the untrained policy's
+  evaluation; on Ant-v4 standing still scores about 1000, above PPO's 1M-step return) has reached it in 0 steps:
+  ratio ``inf``. That is not "never" (a ratio of 0), and it says the target does not measure learning there.
 - **Minutes to target** of one seed: the training wall-clock (``evals.csv``'s ``wall_s``) at the first evaluation
   where its own five-evaluation average reaches the target.
 """
@@ -58,19 +60,35 @@ def efficiency_ratio(
     steps: np.ndarray, returns: np.ndarray, target: float, reference_budget: float, reps: int = 2000, seed: int = 0
 ) -> tuple[float, float, float]:
     """``reference_budget / steps_to_target`` and its 95% percentile-bootstrap interval over seeds (0 where a
-    curve does not reach the target). The point estimate is 0 if the full set of seeds does not reach it."""
+    curve does not reach the target, ``inf`` where it is there at step 0). The point estimate is 0 if the full set
+    of seeds does not reach it."""
     returns = np.atleast_2d(np.asarray(returns, dtype=float))
-    reached = steps_to_target(steps, returns, target)
-    point = reference_budget / reached if reached else 0.0
+    point = _ratio(reference_budget, steps_to_target(steps, returns, target))
     rng = np.random.default_rng(seed)
     n = returns.shape[0]
     ratios = np.empty(reps)
     for i in range(reps):
         sample = returns[rng.integers(0, n, size=n)]
-        at = steps_to_target(steps, sample, target)
-        ratios[i] = reference_budget / at if at else 0.0
-    low, high = np.percentile(ratios, [2.5, 97.5])
+        ratios[i] = _ratio(reference_budget, steps_to_target(steps, sample, target))
+    low, high = percentiles(ratios, [2.5, 97.5])
     return float(point), float(low), float(high)
+
+
+def _ratio(reference_budget: float, reached: float | None) -> float:
+    if reached is None:
+        return 0.0
+    return reference_budget / reached if reached > 0 else float("inf")
+
+
+def percentiles(values: np.ndarray, q: Sequence[float]) -> np.ndarray:
+    """``np.percentile``'s default (linear) percentiles, also where ``values`` hold ``inf``: a percentile whose
+    neighbouring order statistics include ``inf`` is ``inf`` (numpy's interpolation gives ``nan`` there)."""
+    ordered = np.sort(np.asarray(values, dtype=float))
+    position = (len(ordered) - 1) * np.asarray(q, dtype=float) / 100
+    low, high = ordered[np.floor(position).astype(int)], ordered[np.ceil(position).astype(int)]
+    with np.errstate(invalid="ignore"):
+        between = low + (position - np.floor(position)) * (high - low)
+    return np.where(np.isinf(high), np.inf, between)
 
 
 def minutes_to_target(steps: np.ndarray, returns: np.ndarray, wall_s: np.ndarray, target: float) -> float | None:

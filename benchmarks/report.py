@@ -402,7 +402,10 @@ class ReportBuilder:
                 continue
             budget = float(ref_runs[0].spec["n_timesteps"])
             target = efficiency.target_return([r.evals["mean_return"].to_numpy() for r in ref_runs])
-            targets.append(f"{env_id} {target:.0f} ({len(ref_runs)} seeds, {budget / 1000:g}k steps)")
+            # Where the reference's own untrained policy already scores the target, the ratio cannot measure learning.
+            start = float(efficiency.iqm(np.array([r.evals["mean_return"].iloc[0] for r in ref_runs])))
+            below_start = f"; below its own step-0 evaluation, IQM {start:.0f}" if target <= start else ""
+            targets.append(f"{env_id} {target:.0f} ({len(ref_runs)} seeds, {budget / 1000:g}k steps{below_start})")
             for variant, runs in by_variant.items():
                 matrix = _curve_matrix(runs, "timesteps", "mean_return", lambda r: r.evals)
                 if matrix is None:
@@ -421,7 +424,12 @@ class ReportBuilder:
                     if "wall_s" in r.evals
                 ]
                 hit = [m for m in minutes if m is not None]
-                when = f"at {_steps(reached)}" if reached else f"not within {_steps(float(steps[-1]))}"
+                if reached is None:
+                    when = f"not within {_steps(float(steps[-1]))}"
+                elif reached == 0:
+                    when = "at step 0: the untrained policy's evaluation is at or above the target"
+                else:
+                    when = f"at {_steps(reached)}"
                 wall = f"; {len(hit)}/{len(runs)} seeds, median {np.median(hit):.0f} min" if hit else f"; 0/{len(runs)} seeds"
                 cells[(env_id, variant)] = f"{point:.2f} [{low:.2f}, {high:.2f}] ({when}{wall})"
         if not cells:

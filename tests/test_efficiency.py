@@ -44,6 +44,30 @@ def test_steps_and_ratio_on_known_curves() -> None:
     assert efficiency.minutes_to_target(steps, ramp, wall, 5000.0) is None
 
 
+def test_a_target_met_at_step_0_is_an_infinite_ratio_not_a_zero() -> None:
+    # Ant-v4: standing still scores about 1000 at step 0, above PPO's 1M-step return. Reaching the target "in 0
+    # steps" once read as "never" (ratio 0.00, "not within 1000k").
+    steps = np.arange(0, 11) * 100_000.0
+    dip = np.array([1000.0, 600.0, 500.0, 700.0, 900.0, 1200.0, 1500.0, 1800.0, 2000.0, 2100.0, 2200.0])
+    returns = np.stack([dip, dip + 10.0, dip - 10.0])
+    assert efficiency.steps_to_target(steps, returns, 746.0) == 0.0
+    assert efficiency.efficiency_ratio(steps, returns, 746.0, 1e6, reps=50) == (np.inf, np.inf, np.inf)
+    # Seeds of which only some start above the target: finite and infinite resamples side by side.
+    late = np.array([100.0 * i for i in range(11)])
+    point, low, high = efficiency.efficiency_ratio(steps, np.stack([dip, late, late]), 746.0, 1e6, reps=400)
+    assert np.isfinite(point) and np.isfinite(low) and high == np.inf
+
+
+def test_percentiles_are_numpys_where_finite() -> None:
+    values = np.random.default_rng(0).normal(size=37)
+    q = [0.0, 2.5, 50.0, 97.5, 100.0]
+    np.testing.assert_allclose(efficiency.percentiles(values, q), np.percentile(values, q), rtol=0, atol=1e-12)
+    with_inf = np.concatenate([values, [np.inf] * 3])
+    got = efficiency.percentiles(with_inf, q)
+    np.testing.assert_allclose(got[:3], np.percentile(with_inf[np.argsort(with_inf)], q[:3]), rtol=0, atol=1e-12)
+    assert got[3] == got[4] == np.inf  # numpy gives nan at 97.5 (inf - inf) and inf at 100
+
+
 def test_report_gives_the_ratio_and_cuts_references_to_the_grids_budget(tmp_path: Path) -> None:
     from tests.test_benchmarks import fake_run
 
@@ -77,3 +101,33 @@ def test_report_gives_the_ratio_and_cuts_references_to_the_grids_budget(tmp_path
     # The reference row is main/ppo's first 500k steps: final 500, not its 1M return.
     assert "| main/ppo | 500 [500, 500] n=2 at 500k steps |" in section
     assert "| main/ppo | 0.00 [0.00, 0.00] (not within 500k; 0/2 seeds) |" in section
+
+
+def test_report_says_when_the_target_is_met_at_step_0(tmp_path: Path) -> None:
+    from tests.test_benchmarks import fake_run
+
+    root = tmp_path / "results"
+    step = 100_000
+    grids = {
+        "main": {"name": "main", "envs": ["Ant-v4"], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}},
+        "screen": {
+            "name": "screen",
+            "envs": ["Ant-v4"],
+            "seeds": [0, 1],
+            "n_timesteps": 10 * step,
+            "variants": {"fast": {"algo": "offppo"}},
+            "efficiency_target": "main/ppo",
+        },
+    }
+    for name, grid in grids.items():
+        (root / name).mkdir(parents=True)
+        (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
+    standing_then_falling = [1000.0, *([700.0] * 10)]  # main/ppo: target 700, below its step-0 evaluation
+    for seed in (0, 1):
+        fake_run(root, "main", "Ant-v4", "ppo", seed, standing_then_falling, step, done=True)
+        fake_run(root, "screen", "Ant-v4", "fast", seed, [1000.0, *([2000.0] * 10)], step, done=True)
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
+    section = out.read_text().split("## Grid `screen`")[1]
+    assert "Targets: Ant-v4 700 (2 seeds, 1000k steps; below its own step-0 evaluation, IQM 1000)." in section
+    assert "| fast | inf [inf, inf] (at step 0: the untrained policy's evaluation is at or above the target;" in section
