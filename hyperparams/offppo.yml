@@ -14,64 +14,75 @@ default:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
 
-# === MuJoCo: the paper's settings ===
-# Meng et al., "Off-Policy Proximal Policy Optimization", AAAI 2023, section Experiments:
-# K = n_steps = 1024, N = n_epochs = 10, M = batch_size = 32, Adam with learning rate 3e-4,
-# gamma = 0.99, trace decay lambda = gae_lambda = 0.95, policy and value networks with two
-# hidden layers of 64 tanh units, Gaussian policy (MlpPolicy's DiagGaussian on Box actions),
-# one env. Budget: 1M steps, 10M for Humanoid (Table 1).
-# Not stated in the paper, hence not set here (OffPolicyPPO's defaults apply, see its docstring
-# and the docs' algorithm page): the clip range (default 0.2, PPO's), replay size (buffer_size), how updates
-# draw from the replay (sampling), V-trace segment length, rho_bar/c_bar (the paper's 1 is the
-# default), weight_cap, advantage form, advantage normalisation. Nor does the paper mention
-# observation or reward normalisation, so `normalize` stays off (the zoo's PPO entries turn it on).
-# The paper ran the v2 tasks; v4 and v5 get the same settings.
-Hopper-v4: &mujoco-paper
+# === MuJoCo: the recommended reuse configuration ===
+# benchmarks/grids/reuse_confirm.yml's `offppo_reuse`, chosen by reuse_screen.yml and confirmed at 1M steps on
+# the five tasks below (v4), 5 seeds, against SB3 PPO with and without the same step-size rule
+# (benchmarks/results/reuse_confirm/notes.md, REPORT.md). It is the paper's settings (offppo_paper.yml) with
+# GePPO's reuse geometry (Queeney et al., NeurIPS 2021): rollouts of 512 steps, a replay of the last 3
+# rollouts, every stored sample in every update (sampling 'all'), the clip range 0.1 (PPO's 0.2 scaled by
+# 2 / (M + 1) with M = 3) and 48-sample minibatches; and GePPO's step-size rule on the measured total
+# variation (lr_adaptation 'tv': the learning rate shrinks when an update moves the policy more than
+# clip_range / 2). Every OffPolicyPPO choice is pinned so that a later class default cannot change it.
+# The v5 tasks get the same settings (not benchmarked). Humanoid: the same settings; its 3M-step check
+# against PPO is benchmarks/grids/reuse_humanoid.yml.
+Hopper-v4: &mujoco-reuse
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   n_envs: 1
-  n_steps: 1024
-  batch_size: 32
+  n_steps: 512
+  batch_size: 48
   n_epochs: 10
   learning_rate: !!float 3e-4
   gamma: 0.99
   gae_lambda: 0.95
-  clip_range: 0.2
+  clip_range: 0.1
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+  replay_rollouts: 3
+  sampling: 'all'
+  segment_length: null
+  advantage: 'paper'
+  weight_cap: null
+  advantage_normalization: 'unweighted'
+  lr_adaptation: 'tv'
+  lr_target: null
+  lr_adaptation_factor: null
+  lr_bounds: [!!float 1e-6, !!float 1e-2]
+  log_std_change_limit: null
+  min_rollout_ess: null
 
 Swimmer-v4:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 HalfCheetah-v4:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Walker2d-v4:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Ant-v4:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Humanoid-v4:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
   n_timesteps: !!float 1e7
 
 Swimmer-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Hopper-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 HalfCheetah-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Walker2d-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Ant-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
 
 Humanoid-v5:
-  <<: *mujoco-paper
+  <<: *mujoco-reuse
   n_timesteps: !!float 1e7
 
 # === Classic control: smoke tests and quick comparisons ===

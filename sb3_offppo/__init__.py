@@ -3,10 +3,20 @@
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
 
 from sb3_offppo.offppo import OffPolicyPPO, TrainingDivergedError
+from sb3_offppo.presets import paper_settings, reuse_settings
 from sb3_offppo.version import __version__
 
 MlpPolicy = ActorCriticPolicy
 CnnPolicy = ActorCriticCnnPolicy
 MultiInputPolicy = MultiInputActorCriticPolicy
 
-__all__ = ["CnnPolicy", "MlpPolicy", "MultiInputPolicy", "OffPolicyPPO", "TrainingDivergedError", "__version__"]
+__all__ = [
+    "CnnPolicy",
+    "MlpPolicy",
+    "MultiInputPolicy",
+    "OffPolicyPPO",
+    "TrainingDivergedError",
+    "__version__",
+    "paper_settings",
+    "reuse_settings",
+]

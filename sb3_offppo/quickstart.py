@@ -1,11 +1,13 @@
 """A short Off-Policy PPO run with a progress bar: saves the model and a learning-curve plot.
 
 python -m sb3_offppo.quickstart                      # Hopper-v4, 50k steps, into ./quickstart/
+python -m sb3_offppo.quickstart --settings paper     # the paper's settings instead of the reuse configuration
 python -m sb3_offppo.quickstart --env Walker2d-v4 --timesteps 200000 --out runs/walker
 """
 
 import argparse
 import pathlib
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -14,18 +16,10 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.monitor import load_results
 
 from sb3_offppo import OffPolicyPPO
+from sb3_offppo.presets import paper_settings, reuse_settings
 
-# The paper's MuJoCo settings (Setup section): K = 1024, N = 10, M = 32, Adam 3e-4, gamma 0.99,
-# lambda 0.95, two hidden layers of 64 tanh units for the policy and the value network.
-PAPER_SETTINGS: dict[str, Any] = dict(
-    n_steps=1024,
-    n_epochs=10,
-    batch_size=32,
-    learning_rate=3e-4,
-    gamma=0.99,
-    gae_lambda=0.95,
-    policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=th.nn.Tanh),
-)
+# --settings: the recommended reuse configuration (the default) or the paper's settings.
+SETTINGS: dict[str, Callable[[], dict[str, Any]]] = {"reuse": reuse_settings, "paper": paper_settings}
 
 
 def plot_learning_curve(monitor_dir: pathlib.Path, title: str, path: pathlib.Path) -> None:
@@ -57,19 +51,25 @@ def main(argv: list[str] | None = None) -> pathlib.Path:
     parser.add_argument("--env", default="Hopper-v4", help="Gymnasium env id")
     parser.add_argument("--timesteps", type=int, default=50_000, help="environment steps to train for")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--settings",
+        choices=sorted(SETTINGS),
+        default="reuse",
+        help="reuse: the recommended reuse configuration (sb3_offppo.reuse_settings); paper: the paper's settings",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("quickstart"), help="output folder")
     args = parser.parse_args(argv)
 
     th.set_num_threads(1)  # small MLPs train fastest on one thread
     args.out.mkdir(parents=True, exist_ok=True)
     env = make_vec_env(args.env, n_envs=1, seed=args.seed, monitor_dir=str(args.out))
-    model = OffPolicyPPO("MlpPolicy", env, seed=args.seed, verbose=0, **PAPER_SETTINGS)
+    model = OffPolicyPPO("MlpPolicy", env, seed=args.seed, verbose=0, **SETTINGS[args.settings]())
     model.learn(args.timesteps, progress_bar=True)
 
     model_path = args.out / f"offppo_{args.env}.zip"
     model.save(model_path)
     plot_path = args.out / f"learning_curve_{args.env}.png"
-    plot_learning_curve(args.out, f"OffPolicyPPO on {args.env} (seed {args.seed})", plot_path)
+    plot_learning_curve(args.out, f"OffPolicyPPO ({args.settings} settings) on {args.env} (seed {args.seed})", plot_path)
     stats = model.last_update_stats
     print(f"saved {model_path} and {plot_path}")
     print(

@@ -13,7 +13,15 @@ def test_quickstart_saves_model_and_learning_curve(tmp_path: Path) -> None:
     assert plot == tmp_path / "learning_curve_Pendulum-v1.png"
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 10_000
     model = OffPolicyPPO.load(tmp_path / "offppo_Pendulum-v1.zip")
-    assert model.num_timesteps == 2048 and model.n_steps == 1024 and model.batch_size == 32
+    # the default --settings: the recommended reuse configuration
+    assert model.num_timesteps == 2048 and (model.n_steps, model.batch_size, model.sampling) == (512, 48, "all")
+    assert model.lr_adaptation == "tv" and model.buffer_size == 3 * 512
     action, _ = model.predict(np.zeros(3, dtype=np.float32), deterministic=True)
     assert action.shape == (1,)
     assert (tmp_path / "0.monitor.csv").read_text().count("\n") >= 2 + 2048 // 200 - 1  # header lines + episodes
+
+
+def test_quickstart_paper_settings(tmp_path: Path) -> None:
+    main(["--env", "Pendulum-v1", "--timesteps", "1024", "--settings", "paper", "--out", str(tmp_path)])
+    model = OffPolicyPPO.load(tmp_path / "offppo_Pendulum-v1.zip")
+    assert (model.n_steps, model.batch_size, model.lr_adaptation) == (1024, 32, None)

@@ -18,27 +18,35 @@ checkpoint_freq: 25000
 variants:
   offppo_base:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: &base {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   offppo_replay1:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, replay_rollouts: 1}
   offppo_replay2:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, replay_rollouts: 2}
   offppo_replay8:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, replay_rollouts: 8}
   offppo_newest_plus_uniform:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, sampling: newest_plus_uniform}
   offppo_all:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, sampling: all}
   offppo_gae:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, advantage: gae}
   offppo_wcap2:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *base, weight_cap: 2.0}
   ppo:
     algo: ppo

@@ -32,13 +32,16 @@ checkpoint_freq: 50000
 variants:
   offppo:
     algo: offppo
+    hyperparams: offppo_paper
     # Pinned as in main.yml, so a later change of a default cannot mix into these runs.
     overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   offppo_no_adv_norm:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *default, normalize_advantage: false}
   offppo_weighted_norm:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *default, advantage_normalization: weighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   ppo:
     algo: ppo

@@ -28,7 +28,9 @@ checkpoint_freq: 50000
 variants:
   offppo_all_replay2:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: &all {replay_rollouts: 2, sampling: all, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   offppo_all_replay4_kl002:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {<<: *all, replay_rollouts: 4, target_kl: 0.02}

@@ -47,6 +47,7 @@ variants:
   # values (the defaults; the last two did not exist yet, and null is "off").
   offppo_geppo_tv:
     algo: offppo
+    hyperparams: offppo_paper
     overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], log_std_change_limit: null, min_rollout_ess: null}
   ppo_matched:
     algo: ppo_adaptive

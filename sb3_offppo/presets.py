@@ -1,0 +1,61 @@
+"""Named OffPolicyPPO configurations for continuous control, as constructor keyword arguments.
+
+``OffPolicyPPO("MlpPolicy", "Walker2d-v4", **reuse_settings())`` trains what the benchmark grid
+``reuse_confirm.yml`` measured as ``offppo_reuse``; ``paper_settings()`` is the paper's Setup section, what
+``main.yml`` reproduces. ``hyperparams/offppo.yml`` and ``offppo_paper.yml`` hold the same values in the RL
+Zoo's format (``tests/test_hyperparams.py`` checks that they agree).
+"""
+
+from typing import Any
+
+from torch import nn
+
+
+def paper_settings() -> dict[str, Any]:
+    """Meng et al. (AAAI 2023), Setup: K = 1024, N = 10, M = 32, Adam 3e-4, gamma 0.99, lambda 0.95, 64-64 tanh
+    networks. The paper leaves the replay choices open, so OffPolicyPPO's defaults apply to them."""
+    return dict(
+        n_steps=1024,
+        n_epochs=10,
+        batch_size=32,
+        learning_rate=3e-4,
+        gamma=0.99,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh),
+    )
+
+
+def reuse_settings(n_envs: int = 1) -> dict[str, Any]:
+    """The recommended reuse configuration: the paper's settings with GePPO's reuse geometry and step-size rule.
+
+    GePPO (Queeney et al., NeurIPS 2021, jqueeney/geppo): rollouts of 512 steps, a replay of the last 3 rollouts,
+    every stored sample in every update (``sampling="all"``), the clip range scaled by 2 / (M + 1) for M = 3
+    rollouts (PPO's 0.2 becomes 0.1), 48-sample minibatches, and the learning rate adapted from each update's
+    total-variation distance (``lr_adaptation="tv"``: divided by 1.03 while it exceeds ``clip_range / 2``,
+    multiplied back while it is below ``clip_range / 4``). Every OffPolicyPPO choice is given, so a later class
+    default cannot change what this configuration trains.
+
+    :param n_envs: the number of envs the model will step; the replay holds 3 rollouts of all of them
+    """
+    if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
+        raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+    n_steps, replay_rollouts = 512, 3
+    return dict(
+        paper_settings(),
+        n_steps=n_steps,
+        batch_size=48,
+        clip_range=0.1,
+        buffer_size=replay_rollouts * n_steps * n_envs,
+        sampling="all",
+        segment_length=None,
+        advantage="paper",
+        weight_cap=None,
+        advantage_normalization="unweighted",
+        lr_adaptation="tv",
+        lr_target=None,
+        lr_adaptation_factor=None,
+        lr_bounds=(1e-6, 1e-2),
+        log_std_change_limit=None,
+        min_rollout_ess=None,
+    )
