@@ -108,6 +108,9 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
         needed = open_choices if spec.hyperparams.get("lr_adaptation") is not None else open_choices - step_size_arguments
         assert needed <= set(spec.hyperparams), (spec.variant, sorted(needed - set(spec.hyperparams)))
         assert {"replay_rollouts", "buffer_size"} & set(spec.hyperparams), spec.variant
+    if data["name"] == "main":
+        assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}
+        assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5
 
 
 #: Pins added to grid files after some of their runs had started (each grid's comment says so). Those runs'
@@ -125,7 +128,7 @@ def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
     """
     resolved: dict[str, dict[str, Any]] = {}
     for grid in sorted((REPO / "benchmarks" / "grids").glob("*.yml")):
-        data, specs = grid_spec.load_grid(grid)
+        _, specs = grid_spec.load_grid(grid)
         resolved.update({s.run_dir: s.to_dict() for s in specs})
     results = REPO / "benchmarks" / "results"
     checked, differing = 0, []
@@ -138,13 +141,10 @@ def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
         for key, value in spec["hyperparams"].items():
             if key not in stored["hyperparams"] and (value is None or LATER_PINS.get(key) == value):
                 stored["hyperparams"][key] = value
-        if training.different_experiment_fields(stored, spec):
-            differing.append((run_dir, training.different_experiment_fields(stored, spec)))
+        if fields := training.different_experiment_fields(stored, spec):
+            differing.append((run_dir, fields))
         checked += 1
     assert checked >= 380 and not differing, differing[:5]
-    if data["name"] == "main":
-        assert {s.env_id for s in specs} == {"Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4"}
-        assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5
 
 
 # --------------------------------------------------------------------------------------------------------------

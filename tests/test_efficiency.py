@@ -1,6 +1,7 @@
 """The sample-efficiency ratio (benchmarks/efficiency.py) against written-out references, and its report section."""
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -68,26 +69,31 @@ def test_percentiles_are_numpys_where_finite() -> None:
     assert got[3] == got[4] == np.inf  # numpy gives nan at 97.5 (inf - inf) and inf at 100
 
 
+def write_screen_against_main(root: Path, env_id: str, n_timesteps: int, reference: bool) -> None:
+    """Grid files of a grid "main" (variant ppo) and a grid "screen" (variant fast, n_timesteps, seeds 0-1) whose
+    efficiency target is main/ppo, shown in its tables too if ``reference``."""
+    screen: dict[str, Any] = {
+        "name": "screen",
+        "envs": [env_id],
+        "seeds": [0, 1],
+        "n_timesteps": n_timesteps,
+        "variants": {"fast": {"algo": "offppo"}},
+        "efficiency_target": "main/ppo",
+    }
+    if reference:
+        screen["reference"] = {"main": ["ppo"]}
+    main = {"name": "main", "envs": [env_id], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}}
+    for grid in (main, screen):
+        (root / grid["name"]).mkdir(parents=True)
+        (root / grid["name"] / "grid.yml").write_text(yaml.safe_dump(grid))
+
+
 def test_report_gives_the_ratio_and_cuts_references_to_the_grids_budget(tmp_path: Path) -> None:
     from tests.test_benchmarks import fake_run
 
     root = tmp_path / "results"
     step = 100_000
-    grids = {
-        "main": {"name": "main", "envs": ["Hopper-v4"], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}},
-        "screen": {
-            "name": "screen",
-            "envs": ["Hopper-v4"],
-            "seeds": [0, 1],
-            "n_timesteps": 5 * step,
-            "variants": {"fast": {"algo": "offppo"}},
-            "reference": {"main": ["ppo"]},
-            "efficiency_target": "main/ppo",
-        },
-    }
-    for name, grid in grids.items():
-        (root / name).mkdir(parents=True)
-        (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
+    write_screen_against_main(root, "Hopper-v4", 5 * step, reference=True)
     ramp = [100.0 * i for i in range(11)]  # main/ppo: 1M steps, last five 600..1000, target 800
     for seed in (0, 1):
         fake_run(root, "main", "Hopper-v4", "ppo", seed, ramp, step, done=True)
@@ -108,20 +114,7 @@ def test_report_says_when_the_target_is_met_at_step_0(tmp_path: Path) -> None:
 
     root = tmp_path / "results"
     step = 100_000
-    grids = {
-        "main": {"name": "main", "envs": ["Ant-v4"], "seeds": [0, 1], "variants": {"ppo": {"algo": "ppo"}}},
-        "screen": {
-            "name": "screen",
-            "envs": ["Ant-v4"],
-            "seeds": [0, 1],
-            "n_timesteps": 10 * step,
-            "variants": {"fast": {"algo": "offppo"}},
-            "efficiency_target": "main/ppo",
-        },
-    }
-    for name, grid in grids.items():
-        (root / name).mkdir(parents=True)
-        (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
+    write_screen_against_main(root, "Ant-v4", 10 * step, reference=False)
     standing_then_falling = [1000.0, *([700.0] * 10)]  # main/ppo: target 700, below its step-0 evaluation
     for seed in (0, 1):
         fake_run(root, "main", "Ant-v4", "ppo", seed, standing_then_falling, step, done=True)
