@@ -55,13 +55,15 @@ import sb3_offppo.offppo as offppo_module
 from benchmarks.envs import algo_class, make_env, preprocess_hyperparams
 from benchmarks.grid_spec import load_grid
 from benchmarks.provenance import cpu_model
-from sb3_offppo import OffPolicyPPO
+from sb3_offppo import OffPolicyPPO, paper_settings
 
 RESULTS = Path(__file__).resolve().parent / "results" / "throughput"
-NET = dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=th.nn.Tanh)
+# The paper's MuJoCo settings (Setup section), from the one place the package keeps them; the network is
+# split off because the SB3-default settings use the same 64-64 tanh networks.
+_PAPER = paper_settings()
+NET: dict[str, Any] = _PAPER.pop("policy_kwargs")
 SETTINGS: dict[str, dict[str, Any]] = {
-    # The paper's MuJoCo settings (Setup section).
-    "paper": dict(n_steps=1024, batch_size=32, n_epochs=10, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95),
+    "paper": _PAPER,
     # SB3 PPO's constructor defaults (its MlpPolicy is 64-64 tanh too).
     "sb3_default": dict(n_steps=2048, batch_size=64, n_epochs=10, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95),
 }

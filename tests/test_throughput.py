@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch as th
 
 from benchmarks import throughput
 
@@ -71,3 +72,16 @@ def test_compile_gradient_step_flag_reaches_the_models(tmp_path: Path) -> None:
     assert "--compile-gradient-step" in meta["command"]
     assert throughput.main(["--sections", "limit", "--envs", "Pendulum-v1", "--reps", "1", "--out", str(tmp_path)]) == 0
     assert not throughput.make_model("offppo", "Pendulum-v1", "paper", seed=0).compile_gradient_step
+
+
+@pytest.mark.parametrize("algo", ["ppo", "offppo"])
+def test_paper_settings_models_are_the_papers_setup(algo: str) -> None:
+    # The paper's Setup section, written out here rather than read from sb3_offppo.paper_settings(), which the
+    # benchmark now takes them from: K = 1024, M = 32, N = 10, Adam 3e-4, gamma 0.99, lambda 0.95, 64-64 tanh.
+    model = throughput.make_model(algo, "Pendulum-v1", "paper", seed=0)
+    assert (model.n_steps, model.batch_size, model.n_epochs) == (1024, 32, 10)
+    assert (model.learning_rate, model.gamma, model.gae_lambda, model.clip_range(1.0)) == (3e-4, 0.99, 0.95, 0.2)
+    assert model.policy.net_arch == dict(pi=[64, 64], vf=[64, 64])
+    assert model.policy.activation_fn is th.nn.Tanh
+    sb3 = throughput.make_model(algo, "Pendulum-v1", "sb3_default", seed=0)
+    assert (sb3.n_steps, sb3.batch_size, sb3.policy.net_arch) == (2048, 64, dict(pi=[64, 64], vf=[64, 64]))
