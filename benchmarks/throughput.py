@@ -58,10 +58,13 @@ from benchmarks.provenance import cpu_model
 from sb3_offppo import OffPolicyPPO, paper_settings
 
 RESULTS = Path(__file__).resolve().parent / "results" / "throughput"
-# The paper's MuJoCo settings (Setup section), from the one place the package keeps them; the network is
-# split off because the SB3-default settings use the same 64-64 tanh networks.
+# The paper's MuJoCo settings (Setup section), from the one place the package keeps them. The network is
+# split off because the SB3-default settings use the same 64-64 tanh networks, and the replay choices because
+# PPO has none: ALGOS below sets them for each OffPolicyPPO variant.
 _PAPER = paper_settings()
 NET: dict[str, Any] = _PAPER.pop("policy_kwargs")
+for _replay_choice in ("buffer_size", "sampling", "lr_adaptation"):
+    del _PAPER[_replay_choice]
 SETTINGS: dict[str, dict[str, Any]] = {
     "paper": _PAPER,
     # SB3 PPO's constructor defaults (its MlpPolicy is 64-64 tanh too).
@@ -72,12 +75,13 @@ SETTINGS: dict[str, dict[str, Any]] = {
 # What is compared, each OffPolicyPPO with a replay of REPLAY_ROLLOUTS rollouts. "offppo" draws
 # K = n_steps * n_envs samples per update (the default sampling), so it does exactly PPO's gradient
 # work: the fair measure of the overhead. "offppo_all" (sampling="all") updates on the whole replay
-# (up to 4K samples: up to 4 times the gradient steps).
+# (up to 4K samples: up to 4 times the gradient steps). Neither adapts its step size (0.4's default
+# lr_adaptation="tv" would; it costs no gradient work), so both stay what the committed figures measured.
 REPLAY_ROLLOUTS = 4
 ALGOS: dict[str, tuple[type[OnPolicyAlgorithm], dict[str, Any]]] = {
     "ppo": (PPO, {}),
-    "offppo": (OffPolicyPPO, {"sampling": "uniform"}),
-    "offppo_all": (OffPolicyPPO, {"sampling": "all"}),
+    "offppo": (OffPolicyPPO, {"sampling": "uniform", "lr_adaptation": None}),
+    "offppo_all": (OffPolicyPPO, {"sampling": "all", "lr_adaptation": None}),
 }
 
 
@@ -354,7 +358,14 @@ def section_replay_scaling(env_id: str, rollouts: list[int], reps: int) -> dict[
     for k in rollouts:
         env = make_vec_env(env_id, n_envs=1, seed=0)
         model = OffPolicyPPO(
-            "MlpPolicy", env, seed=0, policy_kwargs=NET, buffer_size=k * 1024, sampling="uniform", **SETTINGS["paper"]
+            "MlpPolicy",
+            env,
+            seed=0,
+            policy_kwargs=NET,
+            buffer_size=k * 1024,
+            sampling="uniform",
+            lr_adaptation=None,
+            **SETTINGS["paper"],
         )
         model.learn(k * 1024)  # fills the replay (and trains k times)
         times = []

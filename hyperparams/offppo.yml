@@ -88,7 +88,9 @@ Humanoid-v5:
 # === Classic control: smoke tests and quick comparisons ===
 # Not in the paper. These are rl-zoo3 2.9.2's tuned PPO entries (hyperparams/ppo.yml), ported
 # unchanged so that `--algo ppo` and `--algo offppo` start from the same settings; they are not
-# tuned for OffPolicyPPO (run `-optimize` for that).
+# tuned for OffPolicyPPO (run `-optimize` for that). The choices PPO's entries leave to the class default and
+# whose default 0.4 changed are pinned to 0.3's (a 2-rollout replay, sampling 'stratified', no step-size rule,
+# PPO's batch size 64 where the entry has none), so these entries train what they did.
 CartPole-v1:
   n_envs: 8
   n_timesteps: !!float 1e5
@@ -101,6 +103,9 @@ CartPole-v1:
   ent_coef: 0.0
   learning_rate: lin_0.001
   clip_range: lin_0.2
+  replay_rollouts: 2
+  sampling: 'stratified'
+  lr_adaptation: null
 
 Pendulum-v1:
   n_envs: 4
@@ -115,3 +120,7 @@ Pendulum-v1:
   clip_range: 0.2
   use_sde: True
   sde_sample_freq: 4
+  batch_size: 64
+  replay_rollouts: 2
+  sampling: 'stratified'
+  lr_adaptation: null

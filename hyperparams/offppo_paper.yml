@@ -15,11 +15,14 @@ default:
 # gamma = 0.99, trace decay lambda = gae_lambda = 0.95, policy and value networks with two
 # hidden layers of 64 tanh units, Gaussian policy (MlpPolicy's DiagGaussian on Box actions),
 # one env. Budget: 1M steps, 10M for Humanoid (Table 1).
-# Not stated in the paper, hence not set here (OffPolicyPPO's defaults apply, see its docstring
-# and the docs' algorithm page): the clip range (default 0.2, PPO's), replay size (buffer_size), how updates
-# draw from the replay (sampling), V-trace segment length, rho_bar/c_bar (the paper's 1 is the
-# default), weight_cap, advantage form, advantage normalisation. Nor does the paper mention
-# observation or reward normalisation, so `normalize` stays off (the zoo's PPO entries turn it on).
+# Not stated in the paper: the clip range (0.2, PPO's), the replay size, how updates draw from the replay,
+# and no step-size rule. They are pinned to OffPolicyPPO 0.3's defaults (a 2-rollout replay, sampling
+# 'stratified', lr_adaptation null), so that this file trains what it did before 0.4 made the reuse
+# configuration the class default. The benchmark grids pin their own replay choices on top of it. The rest
+# (V-trace segment length, rho_bar/c_bar (the paper's 1 is the default), weight_cap, advantage form,
+# advantage normalisation) are OffPolicyPPO's defaults, see its docstring and the docs' algorithm page.
+# Nor does the paper mention observation or reward normalisation, so `normalize` stays off (the zoo's PPO
+# entries turn it on).
 # The paper ran the v2 tasks; v4 and v5 get the same settings.
 Hopper-v4: &mujoco-paper
   n_timesteps: !!float 1e6
@@ -33,6 +36,9 @@ Hopper-v4: &mujoco-paper
   gae_lambda: 0.95
   clip_range: 0.2
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+  replay_rollouts: 2
+  sampling: 'stratified'
+  lr_adaptation: null
 
 Swimmer-v4:
   <<: *mujoco-paper

@@ -3,11 +3,11 @@
 # the envs listed here. Other envs fall back to rl-zoo3's own ppo.yml.
 
 # === MuJoCo: the apples-to-apples baseline ===
-# Exactly the settings of hyperparams/offppo.yml, i.e. the Off-Policy PPO paper's (Meng et al.,
+# Exactly the settings of hyperparams/offppo_paper.yml, i.e. the Off-Policy PPO paper's (Meng et al.,
 # AAAI 2023, section Experiments): K = n_steps = 1024, N = n_epochs = 10, M = batch_size = 32,
 # Adam 3e-4, gamma 0.99, lambda 0.95, 64-64 tanh networks, one env, 1M steps (10M Humanoid).
 # The two files differ only in what OffPolicyPPO adds to PPO (replay, V-trace targets, weighted
-# clipping), whose settings offppo.yml leaves at OffPolicyPPO's defaults. The paper's Figure 2
+# clipping, and the replay choices offppo_paper.yml pins). The paper's Figure 2
 # compares against PPO without listing PPO's settings. These are not the zoo's tuned PPO
 # settings (which use normalize, 256-256 ReLU nets and per-env values).
 Hopper-v4: &mujoco-paper

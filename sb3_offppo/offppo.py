@@ -83,7 +83,15 @@ ADVANTAGE_MODES = ("paper", "gae")
 ADVANTAGE_NORMALIZATIONS = ("unweighted", "weighted")
 # Parameters added after the first release, with the value that models saved before them were trained
 # with: ``load`` gives a file without the key this value, whatever the parameter's default is now.
-LEGACY_VALUES: dict[str, Any] = {"advantage_normalization": "unweighted"}
+# Also parameters whose default changed in 0.4 where a file might lack them: ``lr_adaptation`` (0.4's default
+# "tv"; models before the step-size rule trained without one) and the replay size that ``buffer_size=None``
+# stands for (``_default_replay_rollouts``: 2 rollouts until 0.4, 3 since).
+LEGACY_VALUES: dict[str, Any] = {"advantage_normalization": "unweighted", "lr_adaptation": None, "_default_replay_rollouts": 2}
+# The defaults since 0.4 are the recommended reuse configuration (benchmarks/grids/reuse_confirm.yml's
+# offppo_reuse, above PPO with and without the same step-size rule on all five MuJoCo tasks it was confirmed on):
+# rollouts of 512, a replay of 3 rollouts, every stored sample in every update, PPO's clip range 0.2 scaled by
+# GePPO's 2 / (M + 1) for M = 3 rollouts, 48-sample minibatches and GePPO's TV step-size rule.
+DEFAULT_REPLAY_ROLLOUTS = 3
 
 
 def stratified_segment_length(n_steps: int, n_rollouts: int) -> int:
@@ -118,7 +126,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     ``log pi_old`` and values with the current networks, corrects the value targets with
     V-trace, and maximises the clipped surrogate of Eq. (12), whose bounds are PPO's scaled by
     ``w = pi_old/mu``. Computed as ``w * PPO-clip(pi/pi_old)`` (identical, and never forms a
-    huge ``pi/mu``); with a replay of one rollout it is PPO.
+    huge ``pi/mu``); with a replay of one rollout (and ``lr_adaptation=None``) it is PPO.
 
     Paper: Meng, Zheng, Pan, Yin, "Off-Policy Proximal Policy Optimization", AAAI 2023 (Algorithm 1, Eq. 12)
     Code: this package; SB3's PPO (https://github.com/DLR-RM/stable-baselines3) for the shared parts.
@@ -127,13 +135,16 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param env: The environment to learn from (if registered in Gym, can be str)
     :param learning_rate: The learning rate ``alpha``, it can be a function of the current
         progress remaining (from 1 to 0)
-    :param n_steps: ``K``: steps collected per env per update (rollout length)
-    :param batch_size: ``M``: minibatch size
+    :param n_steps: ``K``: steps collected per env per update (rollout length; default 512, GePPO's smaller
+        rollouts; the paper's is 1024, PPO's 2048)
+    :param batch_size: ``M``: minibatch size (default 48; the paper's 32, PPO's 64)
     :param n_epochs: ``N``: epochs over the update's data
     :param gamma: Discount factor ``gamma``
     :param gae_lambda: Trace-decay ``lambda`` of V-trace (``c_t = lambda * min(c_bar, pi_old/mu)``);
         on-policy data with ``rho_bar = c_bar = 1`` makes V-trace GAE(lambda), hence PPO's name.
-    :param clip_range: ``epsilon`` of Eq. (12), a number or a schedule of the progress remaining
+    :param clip_range: ``epsilon`` of Eq. (12), a number or a schedule of the progress remaining. The default 0.1 is
+        PPO's 0.2 scaled by GePPO's ``2 / (R + 1)`` for the default replay of ``R = 3`` rollouts, so that the total
+        policy change per sample matches PPO's; scale it with the replay if you change ``buffer_size``.
     :param clip_range_vf: Clipping of the value function around its values at the start of the
         update, as in PPO (``None``: no clipping). Depends on the reward scaling.
     :param normalize_advantage: Normalise the advantages per minibatch, as PPO does
@@ -153,7 +164,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         (:mod:`sb3_offppo.step_size`): ``"kl"`` (rl_games/rsl_rl's rule on the exact ``KL(pi_old || pi_new)``:
         the rate is divided by ``lr_adaptation_factor`` above ``2 * lr_target`` and multiplied below
         ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``: divided above
-        ``lr_target``, multiplied below ``lr_target / 2``), or ``None`` (the schedule as given). Unlike
+        ``lr_target``, multiplied below ``lr_target / 2``; the default), or ``None`` (the schedule as given). Unlike
         ``target_kl`` it keeps every epoch. The current multiplier is logged as ``train/lr_scale`` and saved.
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
     :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
@@ -167,19 +178,19 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         left out. Logged: ``train/stale_fraction`` (samples left out) and ``train/min_rollout_ess``.
     :param buffer_size: Capacity ``|R|`` of the replay memory in transitions summed over envs
         (SB3's convention for replay buffers); at least one rollout, ``n_steps * n_envs``.
-        ``None``: 2 rollouts.
-    :param sampling: Which data ``T_{0:K}`` an update uses: ``"stratified"`` (``K = n_steps * n_envs``
-        samples, as Algorithm 1 has it, drawn so that every stored transition is used in exactly one update:
+        ``None``: 3 rollouts, ``3 * n_steps * n_envs`` (2 before 0.4; a model saved then keeps its 2).
+    :param sampling: Which data ``T_{0:K}`` an update uses: ``"all"`` (the default since 0.4: everything stored,
+        as GePPO does, so each transition is in ``R`` updates at up to ``R`` times PPO's gradient steps per update),
+        ``"stratified"`` (the default in 0.2 and 0.3: ``K = n_steps * n_envs`` samples, as Algorithm 1 has it,
+        drawn so that every stored transition is used in exactly one update:
         each rollout is cut into blocks of ``segment_length``, and a random order drawn once per rollout
         assigns each block the age at which it is used; every update takes about ``K / R`` samples of each of
         the ``R`` stored rollouts), ``"uniform"`` (``n_steps / segment_length`` segments per env at uniform
         positions in the replay, ``K`` samples: each transition is used once in expectation, but about 17%
-        of them never, in a 2-rollout replay; the default of 0.1 and main.yml's pin),
-        ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly
-        drawn steps: ``2K``), or ``"all"`` (everything stored, as GePPO does: up to
-        ``buffer_size / (n_steps * n_envs)`` times PPO's gradient steps per update). ``"all"`` learned
-        fastest over 100k steps of Hopper-v4 but diverged (KL per update growing to NaN) at 320k in a
-        1M-step run, so the default keeps the paper's K samples per update (docs, algorithm page, "Defaults").
+        of them never, in a 2-rollout replay; the default of 0.1 and main.yml's pin), or
+        ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn steps: ``2K``). ``"all"``
+        alone, at the paper's settings, diverged (KL per update growing to NaN); with the default clip range,
+        rollout length and step-size rule it did not in 25 runs of 1M steps (docs, algorithm page, "Defaults").
     :param segment_length: Length of the V-trace segments for ``"stratified"``, ``"uniform"`` and
         ``"newest_plus_uniform"`` (``None``: ``n_steps / R`` for ``"stratified"``, or the largest divisor of ``n_steps``
         below it, and ``n_steps`` otherwise); must divide ``n_steps``. ``"all"`` traces each env's whole column.
@@ -220,12 +231,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         policy: str | type[ActorCriticPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 3e-4,
-        n_steps: int = 2048,
-        batch_size: int = 64,
+        n_steps: int = 512,
+        batch_size: int = 48,
         n_epochs: int = 10,
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
-        clip_range: float | Schedule = 0.2,
+        clip_range: float | Schedule = 0.1,
         clip_range_vf: float | Schedule | None = None,
         normalize_advantage: bool = True,
         advantage_normalization: str = "unweighted",
@@ -235,14 +246,14 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         target_kl: float | None = None,
-        lr_adaptation: str | None = None,
+        lr_adaptation: str | None = "tv",
         lr_target: float | None = None,
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
         log_std_change_limit: float | None = None,
         min_rollout_ess: float | None = None,
         buffer_size: int | None = None,
-        sampling: str = "stratified",
+        sampling: str = "all",
         segment_length: int | None = None,
         rho_bar: float = 1.0,
         c_bar: float = 1.0,
@@ -289,6 +300,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self._init_log_std_bound(log_std_change_limit)
         self.min_rollout_ess = min_rollout_ess
         self.buffer_size = buffer_size
+        # What buffer_size=None means, saved with the model: a file from before 0.4 loads its 2 (LEGACY_VALUES).
+        self._default_replay_rollouts = DEFAULT_REPLAY_ROLLOUTS
         self.sampling = sampling
         self.segment_length = segment_length
         self.rho_bar = rho_bar
@@ -396,8 +409,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
 
     def _make_replay_buffer(self) -> BehaviourReplayBuffer:
-        # 2 rollouts: the best K-samples-per-update replay size of benchmarks/grids/ablations_short.yml.
-        capacity = self.buffer_size if self.buffer_size is not None else 2 * self.n_steps * self.n_envs
+        rollouts = self._default_replay_rollouts
+        capacity = self.buffer_size if self.buffer_size is not None else rollouts * self.n_steps * self.n_envs
         return BehaviourReplayBuffer(
             capacity, self.observation_space, self.action_space, device=self.device, n_envs=self.n_envs
         )

@@ -29,7 +29,7 @@ from sb3_offppo.offppo import OffPolicyPPO
 # Choices, kept as module constants so tests and users can see the search space.
 N_STEPS_POW = (8, 11)  # K = 2**8 = 256 ... 2**11 = 2048 steps per env and rollout; paper: 1024
 BATCH_SIZE_POW = (5, 8)  # M = 32 ... 256; paper: 32. 256 <= the smallest K, so M <= K * n_envs
-REPLAY_ROLLOUTS = (1, 2, 4, 8)  # replay capacity in rollouts; OffPolicyPPO's default is 2
+REPLAY_ROLLOUTS = (1, 2, 3, 4, 8)  # replay capacity in rollouts; OffPolicyPPO's default is 3 (2 before 0.4)
 SAMPLING = ("stratified", "uniform", "newest_plus_uniform", "all")
 ONE_MINUS_GAE_LAMBDA = (0.001, 0.2)  # lambda in [0.8, 0.999], log-uniform in 1 - lambda; paper: 0.95
 CLIP_RANGE = (0.1, 0.2, 0.3)

@@ -13,6 +13,7 @@ from rl_zoo3.utils import ALGOS
 from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
 from benchmarks import grid_spec
@@ -148,9 +149,11 @@ def test_paper_settings(name: str, env_id: str, tmp_path: Path) -> None:
         assert model.get_vec_normalize_env() is None
         if name == "offppo_paper":
             assert isinstance(model, OffPolicyPPO)
-            # The paper leaves the replay settings open: the algorithm's defaults apply
+            # The paper leaves the replay open: the file keeps 0.3's defaults (2 rollouts, stratified, no
+            # step-size rule), which 0.4's reuse defaults changed; the rest are the algorithm's defaults.
+            assert (model.buffer_size, model.sampling, model.lr_adaptation) == (2 * 1024, "stratified", None)
             defaults = OffPolicyPPO("MlpPolicy", "Pendulum-v1", _init_setup_model=False)
-            for key in ("buffer_size", "sampling", "segment_length", "rho_bar", "c_bar", "weight_cap", "advantage"):
+            for key in ("segment_length", "rho_bar", "c_bar", "weight_cap", "advantage", "advantage_normalization"):
                 assert getattr(model, key) == getattr(defaults, key), key
     finally:
         assert model.env is not None
@@ -225,9 +228,26 @@ def test_presets_are_what_the_zoo_files_build(name: str, settings: Any, tmp_path
         preset_model.env.close()
 
 
-def test_reuse_settings_scale_the_replay_with_the_envs() -> None:
-    assert reuse_settings()["buffer_size"] == 3 * 512
-    assert reuse_settings(n_envs=4)["buffer_size"] == 3 * 512 * 4
+@pytest.mark.parametrize("settings", [reuse_settings, paper_settings])
+def test_presets_scale_the_replay_with_the_envs(settings: Any) -> None:
+    rollout, rollouts = (512, 3) if settings is reuse_settings else (1024, 2)
+    assert settings()["buffer_size"] == rollouts * rollout
+    assert settings(n_envs=4)["buffer_size"] == rollouts * rollout * 4
     for bad in (0, -1, 1.5, True, "2"):
         with pytest.raises(ValueError, match="n_envs"):
-            reuse_settings(n_envs=bad)
+            settings(n_envs=bad)
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_class_defaults_are_the_confirmed_reuse_configuration(n_envs: int) -> None:
+    # 0.4 made reuse_confirm.yml's offppo_reuse the defaults (above PPO with and without its step-size rule on all
+    # five tasks); the preset pins each choice, so the two agree only while the defaults are that configuration.
+    env = make_vec_env("Pendulum-v1", n_envs=n_envs, seed=0)
+    default = OffPolicyPPO("MlpPolicy", env, seed=0)
+    preset = OffPolicyPPO("MlpPolicy", env, seed=0, **reuse_settings(n_envs))
+    for key in [k for k in CONFIG_ATTRIBUTES if k != "buffer_size"] + ["learning_rate", "normalize_advantage"]:
+        assert getattr(default, key) == getattr(preset, key), key
+    assert default.replay_buffer.capacity == preset.replay_buffer.capacity == 3 * 512  # rows of n_envs transitions
+    assert default.clip_range(1.0) == preset.clip_range(1.0) == 0.1
+    for key in ("net_arch", "activation_fn", "ortho_init"):
+        assert getattr(default.policy, key) == getattr(preset.policy, key), key

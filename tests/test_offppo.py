@@ -1,5 +1,6 @@
 """SB3's per-algorithm test patterns for OffPolicyPPO: spaces, envs, callbacks, persistence, bad input."""
 
+import io
 import pathlib
 import pickle
 
@@ -30,6 +31,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNorm
 from sb3_offppo import OffPolicyPPO, TrainingDivergedError
 
 SMALL = dict(n_steps=32, batch_size=16, n_epochs=2, seed=0)
+DATA = pathlib.Path(__file__).resolve().parent / "data"
 PPO_TRAIN_KEYS = {
     "train/entropy_loss",
     "train/policy_gradient_loss",
@@ -199,6 +201,40 @@ def test_model_saved_before_advantage_normalization_loads_with_the_plain_mean(tm
     assert OffPolicyPPO.load(tmp_path / "old.zip", advantage_normalization="weighted").advantage_normalization == "weighted"
 
 
+def test_model_saved_by_0_3_loads_with_the_settings_it_was_trained_with() -> None:
+    # tests/data/offppo_0.3.0_pendulum.zip: saved by sb3_offppo 0.3.0 (OffPolicyPPO("MlpPolicy", "Pendulum-v1",
+    # n_steps=32, batch_size=16, n_epochs=2, seed=0, policy_kwargs=dict(net_arch=[8])).learn(96)), every replay and
+    # step-size choice at 0.3's default. 0.4's defaults differ in each of them; the file must keep its own.
+    env = make_vec_env("Pendulum-v1", n_envs=1, seed=3)
+    loaded = OffPolicyPPO.load(DATA / "offppo_0.3.0_pendulum.zip", env=env)
+    assert (loaded.sampling, loaded.lr_adaptation, loaded.buffer_size, loaded.clip_range(1.0)) == (
+        "stratified",
+        None,
+        None,
+        0.2,
+    )
+    assert loaded.replay_buffer.capacity == 2 * 32  # buffer_size=None meant 2 rollouts in 0.3 (3 since 0.4)
+    obs = np.linspace(-1, 1, 9).reshape(3, 3).astype(np.float32)
+    actions, _ = loaded.predict(obs, deterministic=True)  # what 0.3.0 predicted before saving
+    np.testing.assert_allclose(actions[:, 0], [0.000726024154573679, -0.005425307899713516, -0.00939329992979765], rtol=1e-6)
+    loaded.learn(64, reset_num_timesteps=False)
+    assert loaded.lr_scale == 1.0 and loaded.replay_buffer.capacity == 64
+    # Saved again by 0.4, it keeps the 2 rollouts; a new model's None means 3.
+    buffer = io.BytesIO()
+    loaded.save(buffer)
+    buffer.seek(0)
+    assert OffPolicyPPO.load(buffer, env=env).replay_buffer.capacity == 64
+    assert OffPolicyPPO("MlpPolicy", env, **SMALL).replay_buffer.capacity == 3 * 32
+
+
+def test_model_saved_before_the_step_size_rule_loads_without_one(tmp_path: pathlib.Path) -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", lr_adaptation=None, **SMALL)
+    del model.lr_adaptation  # what a file saved before the parameter existed lacks
+    model.save(tmp_path / "old.zip")
+    assert OffPolicyPPO.load(tmp_path / "old.zip").lr_adaptation is None  # not 0.4's default "tv"
+    assert OffPolicyPPO.load(tmp_path / "old.zip", lr_adaptation="kl").lr_adaptation == "kl"
+
+
 def test_replay_buffer_round_trip_and_bad_files(tmp_path: pathlib.Path) -> None:
     model = OffPolicyPPO("MlpPolicy", "CartPole-v1", buffer_size=4 * 32, **SMALL).learn(96)
     model.save_replay_buffer(tmp_path / "replay.pkl")
@@ -301,7 +337,8 @@ def test_identity_env_is_solved() -> None:
         (dict(lr_adaptation="kl", lr_target=-0.01), "lr_target"),
         (dict(lr_adaptation="tv", lr_bounds=(1e-2, 1e-6)), "lr_bounds"),
         (dict(lr_adaptation="tv", lr_bounds=(0.0, 1e-2)), "lr_bounds"),
-        (dict(lr_target=0.01), "lr_target"),
+        (dict(lr_adaptation=None, lr_target=0.01), "lr_target"),  # a target without a rule to use it
+        (dict(lr_adaptation="tv", lr_target=0.0), "lr_target"),  # the default rule
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_parameter(kwargs: dict, name: str) -> None:
@@ -517,7 +554,9 @@ class SaveAtRolloutStart(BaseCallback):
 def test_a_model_saved_at_rollout_start_resumes_with_consecutive_rollout_ids(tmp_path: pathlib.Path) -> None:
     """Issue 30, item 5: the rollout counter moved before on_rollout_start, so a checkpoint taken there resumed
     one rollout ahead and the replay's data_age read one rollout too old."""
-    OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(3 * 32, callback=SaveAtRolloutStart(tmp_path, at=3))
+    # A 2-rollout replay drawn "stratified" (0.3's defaults), whose data age the last line knows.
+    stratified = dict(SMALL, buffer_size=2 * 32, sampling="stratified")
+    OffPolicyPPO("MlpPolicy", "Pendulum-v1", **stratified).learn(3 * 32, callback=SaveAtRolloutStart(tmp_path, at=3))
     model = OffPolicyPPO.load(tmp_path / "model.zip", env=make_vec_env("Pendulum-v1", n_envs=1, seed=5))
     model.load_replay_buffer(tmp_path / "replay.pkl")
     assert model._n_rollouts == 2
@@ -541,8 +580,8 @@ def test_lr_adaptation_moves_the_rate_and_survives_save_and_load(tmp_path: pathl
     assert loaded.lr_scale == pytest.approx(1.5**-3) and loaded.lr_adaptation == "kl"
     loaded.learn(32, reset_num_timesteps=False)
     assert loaded.policy.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * 1.5**-3)
-    # Off by default: the schedule as given.
-    plain = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).learn(64)
+    # lr_adaptation=None: the schedule as given.
+    plain = OffPolicyPPO("MlpPolicy", "Pendulum-v1", lr_adaptation=None, **SMALL).learn(64)
     assert plain.lr_scale == 1.0 and plain.policy.optimizer.param_groups[0]["lr"] == 3e-4
 
 
@@ -615,7 +654,8 @@ def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch
 def test_log_std_change_limit_bounds_each_updates_change_of_the_std(tmp_path: pathlib.Path) -> None:
     """Issue 27, item 4: with a large learning rate the log-std moves far in one update; with the bound it moves at
     most the limit from where the update started, in every update, and the bound survives save and load."""
-    fast = dict(SMALL, learning_rate=3e-2)
+    # PPO's clip range and no step-size rule (0.4's defaults, 0.1 and "tv", would hold the std back themselves).
+    fast = dict(SMALL, learning_rate=3e-2, clip_range=0.2, lr_adaptation=None)
     free = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **fast)
     start = free.policy.log_std.detach().clone()
     free.learn(32)
