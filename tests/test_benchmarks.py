@@ -97,7 +97,7 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
         envs.preprocess_hyperparams(spec)  # every string (schedules, policy_kwargs) evaluates
     # OffPolicyPPO's open choices (its constructor arguments beyond PPO's, less the paper's rho_bar = c_bar = 1)
     # are pinned in every grid, so a later change of a class default cannot change what a rerun trains.
-    # Exempt: smoke.yml's "offppo", a pipeline check that runs the class defaults on purpose.
+    # Exempt: smoke.yml's "offppo", a pipeline check that runs the zoo's offppo.yml (the class defaults) on purpose.
     extra = set(inspect.signature(OffPolicyPPO.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
     # lr_adaptation's own arguments act only when it is on, so they need pinning only there.
     step_size_arguments = {"lr_target", "lr_adaptation_factor", "lr_bounds"}

@@ -2,8 +2,9 @@
 #   python -m benchmarks.runner benchmarks/grids/smoke.yml --results /tmp/smoke && python -m benchmarks.report --results /tmp/smoke
 name: smoke
 description: >-
-  Pipeline check only (20k steps, one seed): PPO, OffPolicyPPO as PPO (one-rollout replay, gae) and
-  OffPolicyPPO with its defaults, paper settings from hyperparams/. Not evidence for or against the paper.
+  Pipeline check only (20k steps, one seed): PPO and OffPolicyPPO as PPO (one-rollout replay, gae) at the
+  paper's settings, and OffPolicyPPO with its defaults (hyperparams/offppo.yml, the recommended configuration).
+  Not evidence for or against the paper.
 hyperparams_dir: hyperparams
 envs: [Hopper-v4]
 seeds: [0]
@@ -20,4 +21,4 @@ variants:
     overrides: {replay_rollouts: 1, sampling: uniform, segment_length: null, advantage: gae, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   offppo:
     algo: offppo
-    hyperparams: offppo_paper
+    hyperparams: offppo
