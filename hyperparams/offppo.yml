@@ -9,7 +9,8 @@
 # One extra key of the zoo integration: `replay_rollouts: k` sets
 # buffer_size = k * n_steps * n_envs (the replay capacity in rollouts).
 
-# Envs without an entry below (the zoo's convention): OffPolicyPPO's own defaults.
+# Envs without an entry below (the zoo's convention): OffPolicyPPO's own defaults, which since 0.4 are the
+# recommended reuse configuration below (for as many envs as the zoo runs).
 default:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'

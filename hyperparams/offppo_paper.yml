@@ -4,7 +4,8 @@
 # this file; hyperparams/offppo.yml, the zoo's default for `--algo offppo`, carries the recommended reuse
 # configuration instead (benchmarks/grids/reuse_confirm.yml decided it). The format is offppo.yml's (its header).
 
-# Envs without an entry below (the zoo's convention): OffPolicyPPO's own defaults.
+# Envs without an entry below (the zoo's convention): OffPolicyPPO's own defaults (since 0.4 the reuse
+# configuration, not the paper's: give such an env its own entry to run the paper's settings on it).
 default:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
