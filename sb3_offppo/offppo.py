@@ -166,6 +166,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``: divided above
         ``lr_target``, multiplied below ``lr_target / 2``; the default), or ``None`` (the schedule as given). Unlike
         ``target_kl`` it keeps every epoch. The current multiplier is logged as ``train/lr_scale`` and saved.
+        SB3's one optimizer serves the policy and the value function, so the rule scales both rates; GePPO keeps
+        a separate critic optimizer at a fixed 3e-4 and adapts only the actor's.
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
     :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
     :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2)
