@@ -1,7 +1,8 @@
 # Issue 27's row for the paper's sixth task: reuse_confirm's offppo_reuse and main's PPO settings on
-# Humanoid-v4 at 3M steps, seeds 0-2 (about 3-4 hours per PPO run and twice that per offppo_reuse run on
-# one core here: resumable over several sessions with --stop-after-minutes). Run it after reuse_confirm.yml
-# has decided; offppo_reuse here must equal reuse_confirm's.
+# Humanoid-v4 at 3M steps, seeds 0-2 (measured on 2026-12-18 beside one other run: about 95 minutes per PPO run
+# and 50-60 per offppo_reuse run, which takes the fast policy route; resumable over sessions with
+# --stop-after-minutes). Run it after reuse_confirm.yml has decided; offppo_reuse here must equal
+# reuse_confirm's.
 #   python -m benchmarks.runner benchmarks/grids/reuse_humanoid.yml --jobs 2 --stop-after-minutes 150
 name: reuse_humanoid
 description: >-
