@@ -15,6 +15,7 @@
 """
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from scipy.stats import trim_mean
@@ -56,14 +57,23 @@ def steps_to_target(steps: np.ndarray, returns: np.ndarray, target: float) -> fl
     return first_reaching(steps, trailing_mean(iqm(returns, axis=0)), target)
 
 
+class EfficiencyRatio(NamedTuple):
+    """A ratio with its 95% bootstrap interval, and the steps to target it came from (``None``: not reached)."""
+
+    ratio: float
+    low: float
+    high: float
+    steps: float | None
+
+
 def efficiency_ratio(
     steps: np.ndarray, returns: np.ndarray, target: float, reference_budget: float, reps: int = 2000, seed: int = 0
-) -> tuple[float, float, float]:
+) -> EfficiencyRatio:
     """``reference_budget / steps_to_target`` and its 95% percentile-bootstrap interval over seeds (0 where a
     curve does not reach the target, ``inf`` where it is there at step 0). The point estimate is 0 if the full set
-    of seeds does not reach it."""
+    of seeds does not reach it; ``steps`` is the full set's steps to target, for the report to print."""
     returns = np.atleast_2d(np.asarray(returns, dtype=float))
-    point = _ratio(reference_budget, steps_to_target(steps, returns, target))
+    reached = steps_to_target(steps, returns, target)
     rng = np.random.default_rng(seed)
     n = returns.shape[0]
     ratios = np.empty(reps)
@@ -71,7 +81,7 @@ def efficiency_ratio(
         sample = returns[rng.integers(0, n, size=n)]
         ratios[i] = _ratio(reference_budget, steps_to_target(steps, sample, target))
     low, high = percentiles(ratios, [2.5, 97.5])
-    return float(point), float(low), float(high)
+    return EfficiencyRatio(_ratio(reference_budget, reached), float(low), float(high), reached)
 
 
 def _ratio(reference_budget: float, reached: float | None) -> float:

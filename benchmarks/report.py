@@ -411,8 +411,7 @@ class ReportBuilder:
                 if matrix is None:
                     continue
                 steps, returns = matrix
-                point, low, high = efficiency.efficiency_ratio(steps, returns, target, budget, reps=self.reps)
-                reached = efficiency.steps_to_target(steps, returns, target)
+                point, low, high, reached = efficiency.efficiency_ratio(steps, returns, target, budget, reps=self.reps)
                 minutes = [
                     efficiency.minutes_to_target(
                         r.evals["timesteps"].to_numpy(),

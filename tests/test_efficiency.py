@@ -31,14 +31,15 @@ def test_steps_and_ratio_on_known_curves() -> None:
     returns = np.stack([ramp, ramp, ramp])  # identical seeds: the bootstrap has nothing to vary
     # The five-evaluation average of the ramp reaches 500 when the last five are 300..700: at 700k.
     assert efficiency.steps_to_target(steps, returns, 500.0) == 700_000
-    point, low, high = efficiency.efficiency_ratio(steps, returns, 500.0, reference_budget=1e6, reps=50)
+    point, low, high, reached = efficiency.efficiency_ratio(steps, returns, 500.0, reference_budget=1e6, reps=50)
     assert point == low == high == pytest.approx(1e6 / 700_000)
+    assert reached == 700_000
     # A target no curve reaches: ratio 0, and "not reached".
     assert efficiency.steps_to_target(steps, returns, 5000.0) is None
-    assert efficiency.efficiency_ratio(steps, returns, 5000.0, 1e6, reps=20) == (0.0, 0.0, 0.0)
+    assert efficiency.efficiency_ratio(steps, returns, 5000.0, 1e6, reps=20) == (0.0, 0.0, 0.0, None)
     # One fast seed among slow ones moves the bootstrap interval, not the IQM point much.
     mixed = np.stack([ramp, ramp, ramp * 3])
-    point, low, high = efficiency.efficiency_ratio(steps, mixed, 500.0, 1e6, reps=200)
+    point, low, high, _ = efficiency.efficiency_ratio(steps, mixed, 500.0, 1e6, reps=200)
     assert low <= point <= high and high > point
     wall = np.arange(11) * 120.0
     assert efficiency.minutes_to_target(steps, ramp, wall, 500.0) == pytest.approx(7 * 120 / 60)
@@ -52,10 +53,10 @@ def test_a_target_met_at_step_0_is_an_infinite_ratio_not_a_zero() -> None:
     dip = np.array([1000.0, 600.0, 500.0, 700.0, 900.0, 1200.0, 1500.0, 1800.0, 2000.0, 2100.0, 2200.0])
     returns = np.stack([dip, dip + 10.0, dip - 10.0])
     assert efficiency.steps_to_target(steps, returns, 746.0) == 0.0
-    assert efficiency.efficiency_ratio(steps, returns, 746.0, 1e6, reps=50) == (np.inf, np.inf, np.inf)
+    assert efficiency.efficiency_ratio(steps, returns, 746.0, 1e6, reps=50) == (np.inf, np.inf, np.inf, 0.0)
     # Seeds of which only some start above the target: finite and infinite resamples side by side.
     late = np.array([100.0 * i for i in range(11)])
-    point, low, high = efficiency.efficiency_ratio(steps, np.stack([dip, late, late]), 746.0, 1e6, reps=400)
+    point, low, high, _ = efficiency.efficiency_ratio(steps, np.stack([dip, late, late]), 746.0, 1e6, reps=400)
     assert np.isfinite(point) and np.isfinite(low) and high == np.inf
 
 
