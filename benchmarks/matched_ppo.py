@@ -30,10 +30,10 @@ def rollout_states(buffer: Any, device: th.device | str = "cpu") -> Any:
 
 
 class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
-    """SB3 PPO plus ``lr_adaptation``, ``lr_target``, ``lr_adaptation_factor``, ``lr_bounds`` and
-    ``log_std_change_limit``, with the meaning they have in :class:`sb3_offppo.OffPolicyPPO`. Every other argument
-    is PPO's. With both off it is PPO exactly (the measurement reads the rollout buffer's arrays and draws no random
-    numbers).
+    """SB3 PPO plus ``lr_adaptation``, ``lr_target``, ``lr_adaptation_factor``, ``lr_bounds``,
+    ``lr_adaptation_scope`` and ``log_std_change_limit``, with the meaning they have in
+    :class:`sb3_offppo.OffPolicyPPO`. Every other argument is PPO's. With both off it is PPO exactly (the
+    measurement reads the rollout buffer's arrays and draws no random numbers).
 
     ``last_update_stats`` holds the update's ``kl_pi_old_pi_new`` and ``tv`` (the benchmark runner records them
     in ``updates.csv``, as it does OffPolicyPPO's).
@@ -46,18 +46,20 @@ class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
         lr_target: float | None = None,
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
+        lr_adaptation_scope: str = "all",
         log_std_change_limit: float | None = None,
         **kwargs: Any,
     ) -> None:
         # Before PPO's __init__: SB3's load builds the object with _init_setup_model=False, then restores the
         # saved attributes (lr_scale among them) over these.
-        self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
+        self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds, lr_adaptation_scope)
         self._init_log_std_bound(log_std_change_limit)
         self.last_update_stats: dict[str, float] = {}
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        self._group_step_size_parameters()
         self._check_log_std_bound()
 
     def _excluded_save_params(self) -> list[str]:

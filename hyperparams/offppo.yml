@@ -48,6 +48,7 @@ Hopper-v4: &mujoco-reuse
   lr_target: null
   lr_adaptation_factor: null
   lr_bounds: [!!float 1e-6, !!float 1e-2]
+  lr_adaptation_scope: 'all'
   log_std_change_limit: null
   min_rollout_ess: null
 

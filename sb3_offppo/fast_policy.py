@@ -620,53 +620,54 @@ def clip_grad_norm_(parameters: list[th.Tensor], max_norm: float) -> None:
 
 
 class FusedAdamStep:
-    """``optimizer.step()`` of a fused ``torch.optim.Adam`` (torch 2.13), as its kernel call only: the step counts
-    ``+ 1`` and ``torch._fused_adam_`` on the same state tensors, with the same arguments as ``Adam.step``. What it
-    leaves out is the per-step Python of ``Adam.step`` (grouping the parameters, reading their state, the
-    profiler hooks): about 0.2 ms of a 1.8 ms gradient step here. The state stays the optimiser's, so
-    ``state_dict`` and save/load see every step. Build it per update with :meth:`for_optimizer`, which returns
-    ``None`` (use ``optimizer.step()``) unless it is exactly that case: one parameter group, ``fused=True``, plain
-    Adam (no amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor lr or grad scaler), the
-    state of every parameter already made by a first ``step()``, and no step hooks."""
+    """``optimizer.step()`` of a fused ``torch.optim.Adam`` (torch 2.13), as its kernel calls only: the step counts
+    ``+ 1`` and one ``torch._fused_adam_`` per parameter group on the same state tensors, with the same arguments as
+    ``Adam.step``. What it leaves out is the per-step Python of ``Adam.step`` (grouping the parameters, reading
+    their state, the profiler hooks): about 0.2 ms of a 1.8 ms gradient step here. The state stays the
+    optimiser's, so ``state_dict`` and save/load see every step. Build it per update with :meth:`for_optimizer`,
+    which returns ``None`` (use ``optimizer.step()``) unless it is exactly that case: every parameter group
+    ``fused=True`` and plain Adam (no amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor
+    lr or grad scaler), the state of every parameter already made by a first ``step()``, and no step hooks."""
 
-    def __init__(self, group: dict, states: list[dict]) -> None:
-        self.params = group["params"]
-        self.exp_avgs = [state["exp_avg"] for state in states]
-        self.exp_avg_sqs = [state["exp_avg_sq"] for state in states]
-        self.steps = [state["step"] for state in states]
-        self.kwargs = fused_adam_kwargs(group)
+    def __init__(self, groups: list[tuple[dict, list[dict]]]) -> None:
+        self.groups = [
+            (
+                group["params"],
+                [state["exp_avg"] for state in states],
+                [state["exp_avg_sq"] for state in states],
+                [state["step"] for state in states],
+                fused_adam_kwargs(group),
+            )
+            for group, states in groups
+        ]
 
     @classmethod
     def for_optimizer(cls, optimizer: th.optim.Optimizer) -> "FusedAdamStep | None":
         found = plain_fused_adam(optimizer)
-        return None if found is None else cls(*found)
+        return None if found is None else cls(found)
 
     def step(self) -> bool:
         """One Adam step; ``False`` (nothing done) if a parameter has no gradient: then use ``optimizer.step()``."""
-        grads = [param.grad for param in self.params]
-        if any(grad is None for grad in grads):
+        grads = [[param.grad for param in params] for params, *_ in self.groups]
+        if any(grad is None for group in grads for grad in group):
             return False
-        th._foreach_add_(self.steps, 1)
-        th._fused_adam_(self.params, grads, self.exp_avgs, self.exp_avg_sqs, [], self.steps, **self.kwargs)
+        # Adam.step's order: each group's step counts, then its kernel, group after group.
+        for (params, exp_avgs, exp_avg_sqs, steps, kwargs), group_grads in zip(self.groups, grads, strict=True):
+            th._foreach_add_(steps, 1)
+            th._fused_adam_(params, group_grads, exp_avgs, exp_avg_sqs, [], steps, **kwargs)
         return True
 
 
-def plain_fused_adam(optimizer: th.optim.Optimizer) -> tuple[dict, list[dict]] | None:
-    """``(param group, per-parameter states)`` of an optimiser whose ``step()`` is exactly one call of
-    ``torch._fused_adam_`` (torch 2.13): a plain ``torch.optim.Adam`` with one parameter group, ``fused=True``, no
-    amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor lr or betas, grad scaler or step
-    hooks, and the state of every parameter made by a first ``step()``; ``None`` otherwise."""
+def plain_fused_adam(optimizer: th.optim.Optimizer) -> list[tuple[dict, list[dict]]] | None:
+    """``[(param group, per-parameter states)]`` of an optimiser whose ``step()`` is exactly one call of
+    ``torch._fused_adam_`` per parameter group (torch 2.13): a plain ``torch.optim.Adam`` whose every group has
+    ``fused=True``, no amsgrad, maximize, capturable, differentiable, decoupled weight decay, tensor lr or betas,
+    no grad scaler or step hooks, and the state of every parameter made by a first ``step()``; ``None`` otherwise.
+    Groups may differ in their learning rate and other settings (``lr_adaptation_scope="policy"`` gives the value
+    function a group of its own)."""
     from torch.optim import optimizer as optimizer_globals
 
-    if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1:
-        return None
-    group = optimizer.param_groups[0]
-    plain = not any(
-        group.get(key) for key in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
-    )
-    if group.get("fused") is not True or not plain or isinstance(group["lr"], th.Tensor):
-        return None
-    if any(isinstance(beta, th.Tensor) for beta in group["betas"]):
+    if type(optimizer) is not th.optim.Adam or not optimizer.param_groups:
         return None
     if getattr(optimizer, "grad_scale", None) is not None or getattr(optimizer, "found_inf", None) is not None:
         return None
@@ -674,10 +675,20 @@ def plain_fused_adam(optimizer: th.optim.Optimizer) -> tuple[dict, list[dict]] |
     global_hooks = (optimizer_globals._global_optimizer_pre_hooks, optimizer_globals._global_optimizer_post_hooks)
     if any(hooks) or any(global_hooks):
         return None
-    states = [optimizer.state.get(param, {}) for param in group["params"]]
-    if not all("step" in state and "exp_avg" in state for state in states):
-        return None
-    return group, states
+    found = []
+    for group in optimizer.param_groups:
+        plain = not any(
+            group.get(key) for key in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+        )
+        if group.get("fused") is not True or not plain or isinstance(group["lr"], th.Tensor):
+            return None
+        if any(isinstance(beta, th.Tensor) for beta in group["betas"]):
+            return None
+        states = [optimizer.state.get(param, {}) for param in group["params"]]
+        if not all("step" in state and "exp_avg" in state for state in states):
+            return None
+        found.append((group, states))
+    return found
 
 
 def fused_adam_kwargs(group: dict) -> dict:

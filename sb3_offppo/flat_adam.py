@@ -25,10 +25,14 @@ from sb3_offppo.fast_policy import fused_adam_kwargs, plain_fused_adam
 
 class FlatAdam:
     """One Adam optimiser's parameters, gradients and state as views of flat tensors; build it with
-    :meth:`for_optimizer` once per update (``None``: use ``clip_grad_norm_`` and ``optimizer.step()``)."""
+    :meth:`for_optimizer` once per update (``None``: use ``clip_grad_norm_`` and ``optimizer.step()``).
 
-    def __init__(self, group: dict, states: list[dict]) -> None:
-        params: list[nn.Parameter] = list(group["params"])
+    The parameter groups lie one after the other, so each group is one contiguous slice and its step one
+    ``_fused_adam_`` call with that group's settings (as ``Adam.step`` makes one call per group)."""
+
+    def __init__(self, groups: list[tuple[dict, list[dict]]]) -> None:
+        params: list[nn.Parameter] = [param for group, _ in groups for param in group["params"]]
+        states = [state for _, group_states in groups for state in group_states]
         self.params = params
         self.sizes = [param.numel() for param in params]
         total = sum(self.sizes)
@@ -55,32 +59,40 @@ class FlatAdam:
             state["step"] = self.steps[index]
             offset += size
         self._step_count = self.steps[0]  # every entry is the same count: the kernel reads one
-        self.kwargs = fused_adam_kwargs(group)
+        self._group_views = []
+        offset = 0
+        for group, _ in groups:
+            size = sum(param.numel() for param in group["params"])
+            part = slice(offset, offset + size)
+            self._group_views.append((self.param[part], self.grad[part], self.exp_avg[part], self.exp_avg_sq[part]))
+            offset += size
+        self.kwargs = [fused_adam_kwargs(group) for group, _ in groups]
         self._on_cpu = template.device.type == "cpu" and template.dtype == th.float32
 
     @classmethod
     def for_optimizer(cls, optimizer: th.optim.Optimizer, current: "FlatAdam | None" = None) -> "FlatAdam | None":
-        """``current`` if its views still hold (with the group's learning rate of now), else a new layout; ``None``
-        unless the optimiser's step is exactly one fused Adam kernel call (:func:`plain_fused_adam`), its parameters
-        share dtype and device and need gradients, and their step counts are equal (one update has stepped all)."""
+        """``current`` if its views still hold (with the groups' learning rates of now), else a new layout; ``None``
+        unless the optimiser's step is exactly one fused Adam kernel call per group (:func:`plain_fused_adam`), its
+        parameters share dtype and device and need gradients, and their step counts are equal (one update has
+        stepped all)."""
         found = plain_fused_adam(optimizer)
         if found is None:
             return None
-        group, states = found
-        params = group["params"]
+        params = [param for group, _ in found for param in group["params"]]
+        states = [state for _, group_states in found for state in group_states]
         if not params or not all(param.requires_grad for param in params):
             return None
         if len({(param.dtype, param.device) for param in params}) != 1:
             return None
-        if current is not None and current._holds(params, states):
-            current.kwargs = fused_adam_kwargs(group)
+        if current is not None and len(current.kwargs) == len(found) and current._holds(params, states):
+            current.kwargs = [fused_adam_kwargs(group) for group, _ in found]
             return current
         steps = [state["step"] for state in states]
         if not all(isinstance(step, th.Tensor) and step.numel() == 1 for step in steps):
             return None
         if len({float(step) for step in steps}) != 1:
             return None
-        return cls(group, states)
+        return cls(found)
 
     def _holds(self, params: list[nn.Parameter], states: list[dict]) -> bool:
         """Whether every parameter, gradient and state tensor is still its view of this layout."""
@@ -122,6 +134,7 @@ class FlatAdam:
             self.grad.mul_(float(clip_coef))
 
     def step(self) -> None:
-        """One Adam step of every parameter: the step counts ``+ 1`` and one ``_fused_adam_`` call."""
+        """One Adam step of every parameter: the step counts ``+ 1`` and one ``_fused_adam_`` call per group."""
         self.steps.add_(1)
-        th._fused_adam_([self.param], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self._step_count], **self.kwargs)
+        for (param, grad, exp_avg, exp_avg_sq), kwargs in zip(self._group_views, self.kwargs, strict=True):
+            th._fused_adam_([param], [grad], [exp_avg], [exp_avg_sq], [], [self._step_count], **kwargs)

@@ -166,11 +166,14 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``: divided above
         ``lr_target``, multiplied below ``lr_target / 2``; the default), or ``None`` (the schedule as given). Unlike
         ``target_kl`` it keeps every epoch. The current multiplier is logged as ``train/lr_scale`` and saved.
-        SB3's one optimizer serves the policy and the value function, so the rule scales both rates; GePPO keeps
-        a separate critic optimizer at a fixed 3e-4 and adapts only the actor's.
+        With ``lr_adaptation_scope="all"`` it scales SB3's one rate for the policy and the value function.
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
     :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
     :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2)
+    :param lr_adaptation_scope: Which parameters the rule's rate applies to: ``"all"`` (SB3's one optimizer rate
+        for the policy and the value function, as rl_games and rsl_rl) or ``"policy"`` (GePPO's: the value
+        function's parameters get a parameter group of their own that follows the learning-rate schedule
+        unscaled, logged as ``train/value_learning_rate``; GePPO's critic has a fixed 3e-4)
     :param log_std_change_limit: Bound on the change of the Gaussian policy's ``log_std`` parameter per update
         (:mod:`sb3_offppo.std_bound`): after every optimiser step it is projected into ``log_std_old +- limit``, so
         the std changes by at most ``exp(limit)`` per update (``None``: no bound). Box actions only.
@@ -252,6 +255,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         lr_target: float | None = None,
         lr_adaptation_factor: float | None = None,
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
+        lr_adaptation_scope: str = "all",
         log_std_change_limit: float | None = None,
         min_rollout_ess: float | None = None,
         buffer_size: int | None = None,
@@ -298,7 +302,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.normalize_advantage = normalize_advantage
         self.advantage_normalization = advantage_normalization
         self.target_kl = target_kl
-        self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds)
+        self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds, lr_adaptation_scope)
         self._init_log_std_bound(log_std_change_limit)
         self.min_rollout_ess = min_rollout_ess
         self.buffer_size = buffer_size
@@ -403,6 +407,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, use_sde=self.use_sde, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        self._group_step_size_parameters()
         self._check_log_std_bound()
         self._maybe_recommend_cpu()
         # Schedules for policy/value clipping, as in PPO._setup_model.

@@ -74,6 +74,7 @@ def reuse_settings(n_envs: int = 1) -> dict[str, Any]:
         lr_target=None,
         lr_adaptation_factor=None,
         lr_bounds=(1e-6, 1e-2),
+        lr_adaptation_scope="all",
         log_std_change_limit=None,
         min_rollout_ess=None,
     )

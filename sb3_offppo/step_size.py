@@ -17,6 +17,13 @@ epoch and only shrinks (or grows) the step. Two published rules:
 The algorithm holds a multiplier of the user's learning-rate schedule, ``lr = schedule(progress) * scale``,
 so schedules keep working; the effective rate is kept in ``[min_lr, max_lr]`` (rl_games' bounds 1e-6 and
 1e-2 by default). The multiplier is training state: it is saved with the model and survives ``load``.
+
+Which parameters the rule scales (``lr_adaptation_scope``): ``"all"``, SB3's one optimiser for the policy and the
+value function (rl_games' and rsl_rl's choice); or ``"policy"``, GePPO's, whose critic has an optimiser of its own
+at a fixed rate (jqueeney/geppo ``GePPO._ac_setup``: ``critic_lr`` 3e-4, only ``actor_optimizer``'s rate adapts).
+Here ``"policy"`` puts the value function's parameters (``value_net``, the ``mlp_extractor``'s ``value_net`` and a
+separate ``vf_features_extractor``) in a parameter group of their own, which follows the schedule unscaled; a
+shared features extractor stays with the policy. One optimiser and one gradient clip over both, as in SB3.
 """
 
 import dataclasses
@@ -26,6 +33,9 @@ from typing import Any
 from stable_baselines3.common.utils import update_learning_rate
 
 STEP_SIZE_MEASURES = ("kl", "tv")
+STEP_SIZE_SCOPES = ("all", "policy")
+# The key of a parameter group whose rate the rule leaves at the schedule's (saved in the optimiser's state_dict).
+LR_ADAPTED = "lr_adapted"
 DEFAULT_FACTORS = {"kl": 1.5, "tv": 1.03}
 DEFAULT_KL_TARGET = 0.01
 
@@ -97,12 +107,15 @@ class AdaptiveStepSizeMixin:
 
     The host class calls :meth:`_init_step_size` in its ``__init__`` and :meth:`_adapt_step_size` at the end of
     ``train()`` with the update's measured KL and TV. It overrides SB3's ``_update_learning_rate`` (SB3 2.9.2
-    ``BaseAlgorithm._update_learning_rate``; what differs: the schedule's value is multiplied by ``lr_scale``).
+    ``BaseAlgorithm._update_learning_rate``; what differs: the schedule's value is multiplied by ``lr_scale``, and a
+    parameter group marked ``lr_adapted: False`` keeps the schedule's value). The host's ``_setup_model`` calls
+    :meth:`_group_step_size_parameters` after it builds the policy.
     ``lr_scale`` is a plain attribute, so SB3's ``save`` stores it and ``load`` restores it.
     """
 
     lr_schedule: Any
     logger: Any
+    policy: Any
     _current_progress_remaining: float
 
     def _init_step_size(
@@ -111,7 +124,12 @@ class AdaptiveStepSizeMixin:
         lr_target: float | None,
         lr_adaptation_factor: float | None,
         lr_bounds: tuple[float, float],
+        lr_adaptation_scope: str = "all",
     ) -> None:
+        if lr_adaptation_scope not in STEP_SIZE_SCOPES:
+            raise ValueError(f"lr_adaptation_scope must be one of {STEP_SIZE_SCOPES}, got {lr_adaptation_scope!r}")
+        if lr_adaptation_scope != "all" and lr_adaptation is None:
+            raise ValueError("lr_adaptation_scope='policy' needs lr_adaptation ('kl' or 'tv')")
         if lr_adaptation is not None:
             if lr_target is not None and (not _is_number(lr_target) or lr_target <= 0):
                 raise ValueError(f"lr_target must be a finite number > 0 or None, got {lr_target!r}")
@@ -125,6 +143,7 @@ class AdaptiveStepSizeMixin:
         self.lr_target = lr_target
         self.lr_adaptation_factor = lr_adaptation_factor
         self.lr_bounds = tuple(lr_bounds)
+        self.lr_adaptation_scope = lr_adaptation_scope
         # Training state, not a hyperparameter: saved with the model and restored by load.
         self.lr_scale = 1.0
 
@@ -134,6 +153,29 @@ class AdaptiveStepSizeMixin:
         low, high = self.lr_bounds
         return AdaptiveStepSize(self.lr_adaptation, self.lr_adaptation_factor, float(low), float(high))
 
+    def _group_step_size_parameters(self) -> None:
+        """With ``lr_adaptation_scope="policy"``, after the policy is built (the host's ``_setup_model``): rebuild
+        its optimiser with the value function's parameters in a group of their own, which the rule leaves at the
+        schedule's rate. SB3's ``load`` calls ``_setup_model`` before it loads the optimiser's state, so a saved
+        model gets the same two groups back."""
+        if self.lr_adaptation_scope == "all":
+            return
+        policy = self.policy
+        modules = [getattr(policy, "value_net", None), getattr(getattr(policy, "mlp_extractor", None), "value_net", None)]
+        if not getattr(policy, "share_features_extractor", True):
+            modules.append(getattr(policy, "vf_features_extractor", None))
+        value_ids = {id(param) for module in modules if module is not None for param in module.parameters()}
+        parameters = list(policy.parameters())
+        value = [param for param in parameters if id(param) in value_ids]
+        rest = [param for param in parameters if id(param) not in value_ids]
+        if not value or not rest:
+            raise ValueError(
+                "lr_adaptation_scope='policy' needs a policy whose value function has parameters of its own "
+                f"(value_net, as SB3's ActorCriticPolicy), got {type(policy).__name__}"
+            )
+        groups = [{"params": rest}, {"params": value, LR_ADAPTED: False}]
+        policy.optimizer = policy.optimizer_class(groups, lr=self.lr_schedule(1), **policy.optimizer_kwargs)
+
     def _update_learning_rate(self, optimizers: Any) -> None:
         scheduled = self.lr_schedule(self._current_progress_remaining)
         rule = self._step_size_rule()
@@ -141,8 +183,13 @@ class AdaptiveStepSizeMixin:
         self.logger.record("train/learning_rate", learning_rate)
         if rule is not None:
             self.logger.record("train/lr_scale", self.lr_scale)
+        if self.lr_adaptation_scope != "all":
+            self.logger.record("train/value_learning_rate", scheduled)
         for optimizer in optimizers if isinstance(optimizers, list) else [optimizers]:
             update_learning_rate(optimizer, learning_rate)
+            for group in optimizer.param_groups:
+                if not group.get(LR_ADAPTED, True):
+                    group["lr"] = scheduled
 
     def _adapt_step_size(self, kl: float, tv: float, clip_range: float) -> None:
         """After an update: move ``lr_scale`` by the rule (``"kl"`` reads ``kl``, ``"tv"`` reads ``tv``).

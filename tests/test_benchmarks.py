@@ -100,7 +100,7 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
     # Exempt: smoke.yml's "offppo", a pipeline check that runs the zoo's offppo.yml (the class defaults) on purpose.
     extra = set(inspect.signature(OffPolicyPPO.__init__).parameters) - set(inspect.signature(PPO.__init__).parameters)
     # lr_adaptation's own arguments act only when it is on, so they need pinning only there.
-    step_size_arguments = {"lr_target", "lr_adaptation_factor", "lr_bounds"}
+    step_size_arguments = {"lr_target", "lr_adaptation_factor", "lr_bounds", "lr_adaptation_scope"}
     open_choices = extra - {"rho_bar", "c_bar", "buffer_size"}
     for spec in specs:
         if spec.algo != "offppo" or (data["name"], spec.variant) == ("smoke", "offppo"):
@@ -116,7 +116,11 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
 #: Pins added to grid files after some of their runs had started (each grid's comment says so). Those runs'
 #: spec.json lacks the key; they ran with this value, the class default of the time. A later pin to null
 #: ("off", or an argument that did not exist yet) is accepted the same way.
-LATER_PINS: dict[str, Any] = {"advantage_normalization": "unweighted", "lr_bounds": [1.0e-6, 1.0e-2]}
+LATER_PINS: dict[str, Any] = {
+    "advantage_normalization": "unweighted",
+    "lr_bounds": [1.0e-6, 1.0e-2],
+    "lr_adaptation_scope": "all",
+}
 
 
 def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:

@@ -83,6 +83,37 @@ def test_flat_step_is_the_optimisers_step_bit_for_bit() -> None:
         assert th.equal(p, q)
 
 
+def test_flat_step_of_two_groups_is_the_optimisers_step_bit_for_bit() -> None:
+    # lr_adaptation_scope="policy": the value function's group at another rate. The groups lie one after the other.
+    params_a, params_b, generator = _pair(3)
+
+    def two_groups(params: list[th.nn.Parameter]) -> th.optim.Adam:
+        return th.optim.Adam(
+            [{"params": params[1:4]}, {"params": [params[0], params[4]], "lr": 1e-3, "lr_adapted": False}],
+            lr=3e-4,
+            eps=1e-5,
+            fused=True,
+        )
+
+    optimizer_a, optimizer_b = two_groups(params_a), two_groups(params_b)
+    _set_grads(params_a, params_b, generator)
+    optimizer_a.step()
+    optimizer_b.step()
+    flat = FlatAdam.for_optimizer(optimizer_b)
+    assert flat is not None and len(flat.kwargs) == 2
+    for i in range(40):
+        _set_grads(params_a, params_b, generator)
+        optimizer_a.step()
+        flat.step()
+        if i == 20:  # the rule moves one group's rate only
+            for optimizer in (optimizer_a, optimizer_b):
+                optimizer.param_groups[0]["lr"] = 5e-5
+        assert FlatAdam.for_optimizer(optimizer_b, flat) is flat
+    for p, q in zip(params_a, params_b, strict=True):
+        assert th.equal(p, q)
+    _assert_same_state(optimizer_a, optimizer_b)
+
+
 @pytest.mark.parametrize("scale", [1e-3, 1.0, 50.0])
 def test_flat_clip_is_torchs_clip_to_rounding(scale: float) -> None:
     params_a, params_b, generator = _pair(1)

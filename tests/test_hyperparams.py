@@ -43,6 +43,7 @@ STRING_KEYS = {
     "advantage",
     "advantage_normalization",
     "lr_adaptation",
+    "lr_adaptation_scope",
     "ent_coef",
     "normalize",
 }
@@ -202,6 +203,7 @@ CONFIG_ATTRIBUTES = (
     "lr_target",
     "lr_adaptation_factor",
     "lr_bounds",
+    "lr_adaptation_scope",
     "log_std_change_limit",
     "min_rollout_ess",
     "rho_bar",

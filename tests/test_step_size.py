@@ -1,13 +1,16 @@
 """lr_adaptation's rules against written-out references, and the matched PPO that shares them (issue 27, item 1)."""
 
 import pathlib
+from typing import Any
 
 import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
 
+import sb3_offppo.offppo as offppo_module
 from benchmarks.matched_ppo import MatchedPPO
+from sb3_offppo import OffPolicyPPO
 from sb3_offppo.step_size import AdaptiveStepSize
 
 
@@ -114,3 +117,86 @@ def test_matched_ppo_takes_the_same_log_std_bound() -> None:
         model.learn(64, reset_num_timesteps=False)
         assert float((model.policy.log_std.detach() - before).abs().max()) <= 0.01 + 1e-6
         assert model.last_update_stats["log_std_change"] <= 0.01 + 1e-6
+
+
+# lr_adaptation_scope="policy": GePPO adapts only its actor's rate (jqueeney/geppo GePPO._ac_setup: the critic has
+# its own Adam at a fixed critic_lr).
+def _value_parameter_ids(policy: th.nn.Module) -> set[int]:
+    modules = (policy.value_net, policy.mlp_extractor.value_net)  # type: ignore[union-attr]
+    return {id(param) for module in modules for param in module.parameters()}
+
+
+def _offppo(**kwargs: Any) -> OffPolicyPPO:
+    settings = dict(n_steps=64, batch_size=16, n_epochs=2, buffer_size=128, sampling="all", seed=0, lr_adaptation="tv")
+    return OffPolicyPPO("MlpPolicy", "Pendulum-v1", **{**settings, **kwargs})
+
+
+@pytest.mark.parametrize("algorithm", ["offppo", "matched_ppo"])
+def test_policy_scope_adapts_the_policy_rate_and_keeps_the_value_function_on_the_schedule(algorithm: str) -> None:
+    schedule = lambda progress: 3e-4 * (0.5 + 0.5 * progress)  # noqa: E731 (a schedule, as SB3 takes it)
+    if algorithm == "offppo":
+        model: Any = _offppo(learning_rate=schedule, lr_adaptation_scope="policy")
+    else:
+        model = MatchedPPO("MlpPolicy", "Pendulum-v1", lr_adaptation="tv", lr_adaptation_scope="policy",
+                           learning_rate=schedule, **SETTINGS)  # fmt: skip
+    model.learn(4 * 64)
+    policy_group, value_group = model.policy.optimizer.param_groups
+    assert {id(param) for param in value_group["params"]} == _value_parameter_ids(model.policy)
+    assert id(model.policy.log_std) in {id(param) for param in policy_group["params"]}
+    assert len(policy_group["params"]) + len(value_group["params"]) == len(list(model.policy.parameters()))
+    assert model.lr_scale != 1.0  # the rule acted
+    # The last update's rates: the schedule at its progress, and the multiplier it used (the rule has moved
+    # lr_scale since, after the update).
+    logged = model.logger.name_to_value
+    scheduled = schedule(model._current_progress_remaining)
+    assert value_group["lr"] == pytest.approx(scheduled, rel=1e-12) == logged["train/value_learning_rate"]
+    assert logged["train/lr_scale"] != 1.0
+    assert policy_group["lr"] == pytest.approx(scheduled * logged["train/lr_scale"], rel=1e-12)
+    assert policy_group["lr"] == logged["train/learning_rate"]
+
+
+def test_policy_scope_with_the_rate_held_is_the_one_group_update(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Bounds that pin the rate to the schedule's: two groups at one rate must train as one group (Adam is
+    # elementwise). On the flat layout the groups lie one after the other, so the clip's one norm sums the
+    # gradients in another order: equal to rounding there, bit for bit on the per-parameter route.
+    held = dict(lr_bounds=(3e-4, 3e-4))
+    # Each built and trained in turn: the constructor seeds the global RNGs the updates draw from.
+    one = _offppo(**held).learn(3 * 64)
+    two = _offppo(lr_adaptation_scope="policy", **held).learn(3 * 64)
+    assert len(two.policy.optimizer.param_groups) == 2 and two._fast_policy().flat_adam is not None
+    for a, b in zip(one.policy.parameters(), two.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=1e-6)
+    monkeypatch.setattr(offppo_module.FlatAdam, "for_optimizer", classmethod(lambda cls, *args: None))
+    one = _offppo(**held).learn(3 * 64)
+    two = _offppo(lr_adaptation_scope="policy", **held).learn(3 * 64)
+    assert two._fast_policy().flat_adam is None
+    for a, b in zip(one.policy.parameters(), two.policy.parameters(), strict=True):
+        assert th.equal(a, b)
+
+
+def test_policy_scope_survives_save_and_load(tmp_path: pathlib.Path) -> None:
+    model = _offppo(lr_adaptation_scope="policy")
+    model.learn(3 * 64)
+    model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip", env=model.get_env())
+    assert loaded.lr_adaptation_scope == "policy" and loaded.lr_scale == model.lr_scale
+    groups = loaded.policy.optimizer.param_groups
+    assert [group.get("lr_adapted", True) for group in groups] == [True, False]
+    assert {id(param) for param in groups[1]["params"]} == _value_parameter_ids(loaded.policy)
+    saved = model.policy.optimizer.state_dict()["state"]
+    for key, state in loaded.policy.optimizer.state_dict()["state"].items():
+        assert th.equal(state["exp_avg"], saved[key]["exp_avg"])
+    loaded.learn(64, reset_num_timesteps=False)
+    assert loaded.policy.optimizer.param_groups[1]["lr"] == pytest.approx(3e-4)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(lr_adaptation_scope="value"), "lr_adaptation_scope must be one of"),
+        (dict(lr_adaptation_scope="policy", lr_adaptation=None), "lr_adaptation_scope='policy' needs lr_adaptation"),
+    ],
+)
+def test_bad_scopes_raise_value_error_naming_the_argument(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _offppo(**kwargs)

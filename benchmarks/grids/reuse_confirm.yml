@@ -18,6 +18,8 @@
 #   shows it as the recommended configuration; the class defaults change to it only if it is above both
 #   baselines on all five tasks. Whatever the outcome, every seed is reported as measured.
 #   python -m benchmarks.runner benchmarks/grids/reuse_confirm.yml --jobs 2
+# lr_adaptation_scope was added to the pins on 2026-12-18, after this grid's runs had started: their spec.json
+# lacks it; they ran with "all", the only behaviour before the argument existed.
 name: reuse_confirm
 description: >-
   The five MuJoCo v4 tasks at 1M steps, seeds 0-4. offppo_reuse: GePPO's geometry (rollouts of 512, the
@@ -36,7 +38,7 @@ variants:
   offppo_reuse:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], lr_adaptation_scope: all, log_std_change_limit: null, min_rollout_ess: null}
   ppo_matched:
     algo: ppo_adaptive
     hyperparams: ppo

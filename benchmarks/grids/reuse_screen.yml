@@ -26,6 +26,8 @@
 #   top of it, in that order, before anything is confirmed.
 # - Three seeds cannot separate small effects: the screen only ranks; the confirmation decides.
 #   python -m benchmarks.runner benchmarks/grids/reuse_screen.yml --jobs 2
+# lr_adaptation_scope was added to the pins on 2026-12-18, after this grid's runs had started: their spec.json
+# lacks it; they ran with "all", the only behaviour before the argument existed.
 name: reuse_screen
 description: >-
   Hopper-v4, Walker2d-v4 and HalfCheetah-v4 at 300k steps, seeds 0-2, the paper's settings otherwise.
@@ -48,7 +50,7 @@ variants:
   offppo_geppo_tv:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], lr_adaptation_scope: all, log_std_change_limit: null, min_rollout_ess: null}
   ppo_matched:
     algo: ppo_adaptive
     hyperparams: ppo
