@@ -908,3 +908,22 @@ def test_iqm_ci_of_the_same_runs_does_not_depend_on_the_other_methods() -> None:
     assert stats.iqm_with_ci({"a": a}, reps=500)["a"] == alone
     lo, hi = alone[1], alone[2]
     assert lo < alone[0] < hi  # and it is an interval around the point estimate
+
+
+def test_run_rows_prints_a_finished_runs_notes_row(tmp_path: Path) -> None:
+    from benchmarks.run_rows import run_row
+
+    run_dir = tmp_path / "Hopper-v4" / "offppo_reuse" / "seed_3"
+    run_dir.mkdir(parents=True)
+    returns = [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 5.0]  # mean 215/7 = 30.7; last five 185/5 = 37; best 60
+    (run_dir / "evals.csv").write_text("timesteps,mean_return\n" + "".join(f"{i},{r}\n" for i, r in enumerate(returns)))
+    with pytest.raises(ValueError, match="not a finished run"):
+        run_row(run_dir)
+    (run_dir / "done.json").write_text(json.dumps({"steps_per_s": 812.6}))
+    attempts = [
+        {"from_timesteps": 0, "versions": {"git_commit": "aaaaaaa111"}},  # a start whose checkpoint was lost
+        {"from_timesteps": 0, "versions": {"git_commit": "bbbbbbb222"}},
+        {"from_timesteps": 450_000, "versions": {"git_commit": "ccccccc333"}},
+    ]
+    (run_dir / "meta.json").write_text(json.dumps({"attempts": attempts}))
+    assert run_row(run_dir) == "| Hopper-v4 | 3 | offppo_reuse | 31 | 37 | 60 | 813 | bbbbbbb, resumed at ccccccc from 450k |"

@@ -1,0 +1,48 @@
+"""One row per finished run for a grid's ``notes.md`` run table.
+
+Usage::
+
+    python -m benchmarks.run_rows benchmarks/results/reuse_humanoid/Humanoid-v4/ppo/seed_0 [more run folders]
+
+Prints ``| task | seed | variant | mean evaluation return | last five | best | steps/s | code |``: the mean of
+``evals.csv``'s ``mean_return`` over all evaluations (the area under the learning curve), the mean of its last
+five, its maximum, ``done.json``'s ``steps_per_s``, and the commit of each attempt of the run in ``meta.json``
+(attempts of an earlier, abandoned start of the same folder left out, as the runner does).
+"""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from benchmarks.efficiency import WINDOW
+
+
+def run_row(run_dir: Path) -> str:
+    """The notes row of the finished run in ``run_dir`` (``<env>/<variant>/seed_<k>``)."""
+    if not (run_dir / "done.json").exists():
+        raise ValueError(f"{run_dir} is not a finished run (no done.json)")
+    with open(run_dir / "evals.csv") as f:
+        returns = [float(row["mean_return"]) for row in csv.DictReader(f)]
+    done = json.loads((run_dir / "done.json").read_text())
+    attempts = json.loads((run_dir / "meta.json").read_text())["attempts"]
+    # The last start from step 0 begins the run the folder holds; later attempts resumed it.
+    first = max(i for i, attempt in enumerate(attempts) if attempt.get("from_timesteps") == 0)
+    attempts = attempts[first:]
+    code = attempts[0]["versions"]["git_commit"][:7]
+    for attempt in attempts[1:]:
+        code += f", resumed at {attempt['versions']['git_commit'][:7]} from {attempt['from_timesteps'] // 1000}k"
+    env_id, variant, seed = run_dir.parts[-3], run_dir.parts[-2], run_dir.parts[-1].removeprefix("seed_")
+    mean, last, best = sum(returns) / len(returns), sum(returns[-WINDOW:]) / len(returns[-WINDOW:]), max(returns)
+    return f"| {env_id} | {seed} | {variant} | {mean:.0f} | {last:.0f} | {best:.0f} | {done['steps_per_s']:.0f} | {code} |"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dirs", nargs="+", type=Path)
+    for run_dir in parser.parse_args(argv).run_dirs:
+        print(run_row(run_dir))
+
+
+if __name__ == "__main__":
+    main()
