@@ -31,8 +31,7 @@ class FlatAdam:
     ``_fused_adam_`` call with that group's settings (as ``Adam.step`` makes one call per group)."""
 
     def __init__(self, groups: list[tuple[dict, list[dict]]]) -> None:
-        params: list[nn.Parameter] = [param for group, _ in groups for param in group["params"]]
-        states = [state for _, group_states in groups for state in group_states]
+        params, states = _flattened(groups)
         self.params = params
         self.sizes = [param.numel() for param in params]
         total = sum(self.sizes)
@@ -59,13 +58,15 @@ class FlatAdam:
             state["step"] = self.steps[index]
             offset += size
         self._step_count = self.steps[0]  # every entry is the same count: the kernel reads one
+        # Each group's slice: its parameters' sizes, in the order laid out above.
+        self._group_counts = [len(group["params"]) for group, _ in groups]
+        bounds = np.cumsum([0, *self.sizes])
         self._group_views = []
-        offset = 0
-        for group, _ in groups:
-            size = sum(param.numel() for param in group["params"])
-            part = slice(offset, offset + size)
+        first = 0
+        for count in self._group_counts:
+            part = slice(int(bounds[first]), int(bounds[first + count]))
             self._group_views.append((self.param[part], self.grad[part], self.exp_avg[part], self.exp_avg_sq[part]))
-            offset += size
+            first += count
         self.kwargs = [fused_adam_kwargs(group) for group, _ in groups]
         self._on_cpu = template.device.type == "cpu" and template.dtype == th.float32
 
@@ -78,13 +79,13 @@ class FlatAdam:
         found = plain_fused_adam(optimizer)
         if found is None:
             return None
-        params = [param for group, _ in found for param in group["params"]]
-        states = [state for _, group_states in found for state in group_states]
+        params, states = _flattened(found)
         if not params or not all(param.requires_grad for param in params):
             return None
         if len({(param.dtype, param.device) for param in params}) != 1:
             return None
-        if current is not None and len(current.kwargs) == len(found) and current._holds(params, states):
+        same_groups = current is not None and current._group_counts == [len(group["params"]) for group, _ in found]
+        if current is not None and same_groups and current._holds(params, states):
             current.kwargs = [fused_adam_kwargs(group) for group, _ in found]
             return current
         steps = [state["step"] for state in states]
@@ -138,3 +139,8 @@ class FlatAdam:
         self.steps.add_(1)
         for (param, grad, exp_avg, exp_avg_sq), kwargs in zip(self._group_views, self.kwargs, strict=True):
             th._fused_adam_([param], [grad], [exp_avg], [exp_avg_sq], [], [self._step_count], **kwargs)
+
+
+def _flattened(groups: list[tuple[dict, list[dict]]]) -> tuple[list[nn.Parameter], list[dict]]:
+    """The parameters and their states of :func:`plain_fused_adam`'s groups, group after group."""
+    return [param for group, _ in groups for param in group["params"]], [state for _, states in groups for state in states]
