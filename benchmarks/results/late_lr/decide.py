@@ -34,8 +34,15 @@ def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
 
 
 def main() -> None:
-    header = ("task", "variant", "mean evaluation (seeds 0, 1, 2)", "final return (seeds 0, 1, 2)")
-    header += ("final vs reference", "mean evaluation vs reference", "diverged")
+    header = [
+        "task",
+        "variant",
+        "mean evaluation (seeds 0, 1, 2)",
+        "final return (seeds 0, 1, 2)",
+        "final vs reference",
+        "mean evaluation vs reference",
+        "diverged",
+    ]
     print("| " + " | ".join(header) + " |")
     print("|---|---|---|---|---|---|---|")
     passes: dict[str, list[bool]] = {v: [] for v in CANDIDATES}
