@@ -92,6 +92,19 @@ def parse_seeds(value: str | int | Sequence[int]) -> list[int]:
     return seeds
 
 
+#: ``hyperparams_dir: rl_zoo3`` names the installed rl-zoo3's own hyperparameter files (its tuned ``ppo.yml`` ...).
+ZOO_HYPERPARAMS_DIR = "rl_zoo3"
+
+
+def resolve_hyperparams_dir(value: str | Path) -> Path:
+    """A grid's ``hyperparams_dir``: ``rl_zoo3`` (the installed zoo's files), else a folder relative to the repo root."""
+    if str(value) == ZOO_HYPERPARAMS_DIR:
+        import rl_zoo3
+
+        return Path(rl_zoo3.__file__).resolve().parent / "hyperparams"
+    return REPO_ROOT / value
+
+
 def read_zoo_hyperparams(path: Path, env_id: str) -> tuple[dict[str, Any], str]:
     """The entry for ``env_id`` of an rl-zoo3 hyperparameter file (falling back to ``default``, as the zoo does)."""
     with open(path, encoding="utf-8") as f:
@@ -116,7 +129,8 @@ def load_grid(
 
         name: sanity                 # results go to <results>/<name>/
         description: ...             # copied into the report
-        hyperparams_dir: hyperparams # rl-zoo3 files <algo>.yml, relative to the repo root
+        hyperparams_dir: hyperparams # rl-zoo3 files <algo>.yml, relative to the repo root; rl_zoo3: the installed
+                                     # zoo's own files
         envs: [Hopper-v4]
         seeds: [0, 1, 2]             # or "0-9"
         n_timesteps: 300000          # optional: overrides the files' n_timesteps
@@ -130,6 +144,9 @@ def load_grid(
           offppo_buf1:
             algo: offppo             # key of ALGOS
             hyperparams: offppo      # file <hyperparams_dir>/<name>.yml; default: algo; null: overrides only
+            hyperparams_dir: rl_zoo3 # optional: the variant's own folder (as the grid's)
+            from_ppo_hyperparams: {replay_rollouts: 3}  # optional: the file holds PPO entries, converted by
+                                     # sb3_offppo.from_ppo_hyperparams with these arguments (before overrides)
             overrides: {replay_rollouts: 1, advantage: gae}
             # optional per variant: envs, seeds, n_timesteps, eval_freq, n_eval_episodes, checkpoint_freq, diag_freq
 
@@ -140,7 +157,7 @@ def load_grid(
     with open(grid_path, encoding="utf-8") as f:
         grid = yaml.safe_load(f)
     name = str(grid["name"])
-    hp_dir = hyperparams_dir if hyperparams_dir is not None else REPO_ROOT / grid.get("hyperparams_dir", "hyperparams")
+    grid_hp_dir = grid.get("hyperparams_dir", "hyperparams")
     wanted_variants = set(variants) if variants is not None else None
     wanted_envs = set(envs) if envs is not None else None
     wanted_seeds = set(seeds) if seeds is not None else None
@@ -155,6 +172,13 @@ def load_grid(
         if wanted_variants is not None and variant not in wanted_variants:
             continue
         hp_name = vdef.get("hyperparams", algo)
+        if hyperparams_dir is not None:
+            hp_dir = Path(hyperparams_dir)
+        else:
+            hp_dir = resolve_hyperparams_dir(vdef.get("hyperparams_dir", grid_hp_dir))
+        conversion = vdef.get("from_ppo_hyperparams")
+        if conversion is not None and algo != "offppo":
+            raise ValueError(f"variant {variant}: from_ppo_hyperparams converts to offppo, not {algo}")
         for env_id in vdef.get("envs", grid["envs"]):
             if wanted_envs is not None and env_id not in wanted_envs:
                 continue
@@ -162,7 +186,12 @@ def load_grid(
             if hp_name is None:
                 hyperparams, source = {}, "overrides only"
             else:
-                hyperparams, source = read_zoo_hyperparams(Path(hp_dir) / f"{hp_name}.yml", env_id)
+                hyperparams, source = read_zoo_hyperparams(hp_dir / f"{hp_name}.yml", env_id)
+            if conversion is not None:
+                from sb3_offppo.ppo_conversion import from_ppo_hyperparams
+
+                hyperparams = from_ppo_hyperparams(hyperparams, **conversion)
+                source += f" via from_ppo_hyperparams({', '.join(f'{k}={v!r}' for k, v in conversion.items())})"
             hyperparams.update(vdef.get("overrides") or {})
             candidates = (vdef.get("n_timesteps"), grid.get("n_timesteps"), hyperparams.get("n_timesteps"))
             n_timesteps = next((n for n in candidates if n is not None), None)

@@ -3,6 +3,7 @@
 from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticPolicy, MultiInputActorCriticPolicy
 
 from sb3_offppo.offppo import OffPolicyPPO, TrainingDivergedError
+from sb3_offppo.ppo_conversion import from_ppo_hyperparams
 from sb3_offppo.presets import paper_settings, reuse_settings
 from sb3_offppo.version import __version__
 
@@ -17,6 +18,7 @@ __all__ = [
     "OffPolicyPPO",
     "TrainingDivergedError",
     "__version__",
+    "from_ppo_hyperparams",
     "paper_settings",
     "reuse_settings",
 ]

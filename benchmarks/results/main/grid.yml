@@ -7,7 +7,7 @@
 name: main
 paper_table: true
 description: >-
-  OffPolicyPPO (hyperparams/offppo.yml; replay of 2 rollouts, K uniformly drawn samples per update, the paper's advantage, no weight cap) and SB3 PPO with the same settings
+  OffPolicyPPO (hyperparams/offppo_paper.yml; replay of 2 rollouts, K uniformly drawn samples per update, the paper's advantage, no weight cap) and SB3 PPO with the same settings
   (hyperparams/ppo.yml) at 1M steps; SAC and TD3 (hyperparams/{sac,td3}.yml, rl-zoo3's MuJoCo settings)
   at a reduced 300k-step budget with 3 seeds.
 hyperparams_dir: hyperparams
@@ -20,11 +20,12 @@ checkpoint_freq: 50000
 variants:
   offppo:
     algo: offppo
+    hyperparams: offppo_paper
     # Pinned, not left to the class defaults, so a later change of a default cannot mix into
     # runs already made; these are the defaults chosen by ablations_short.yml.
     # advantage_normalization was added to the pins on 2026-12-16: the spec.json of runs before lacks
     # the key, and they ran with the same 'unweighted' (the class default since the parameter exists).
-    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted}
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
   ppo:
     algo: ppo
   sac:

@@ -1,0 +1,163 @@
+"""One written rule that turns a tuned PPO entry (rl-zoo3's format) into an OffPolicyPPO entry with reuse (issue 39).
+
+A user with a PPO that works on their task (rl-zoo3's ``hyperparams/ppo.yml``, or their own Optuna result) keeps
+everything that entry tunes and adds reuse on top. :func:`from_ppo_hyperparams` is that rule:
+
+- every key of the entry reaches OffPolicyPPO unchanged (``normalize``, ``n_envs``, ``policy``, ``policy_kwargs``
+  with its ``log_std_init``/``ortho_init``/network, ``n_steps``, ``gamma``, ``gae_lambda``, ``learning_rate``,
+  ``n_epochs``, ``ent_coef``, ``vf_coef``, ``max_grad_norm``, ``clip_range_vf``, ``target_kl``, ...), except the two
+  the reuse geometry rescales, ``batch_size`` and ``clip_range``;
+- a key the entry leaves out gets **SB3 PPO's** default, read from ``PPO.__init__``'s signature, not OffPolicyPPO's
+  (whose defaults are the reuse configuration: ``n_steps`` 512, ``batch_size`` 48, ``clip_range`` 0.1, ...), so an
+  entry such as the zoo's Ant-v4 one (``normalize: true`` and nothing else) means the same PPO on both sides;
+- the replay keeps the last ``replay_rollouts`` rollouts, and an update uses every stored sample
+  (``sampling="all"``, as GePPO);
+- ``minibatches="fixed_count"`` (GePPO's: 32 minibatches per epoch whatever the data size) keeps PPO's number of
+  minibatches per epoch, so ``batch_size`` grows by ``replay_rollouts``: the same gradient steps per update as the
+  PPO entry, each on ``replay_rollouts`` times as many samples; ``"fixed_size"`` keeps PPO's ``batch_size``
+  (``replay_rollouts`` times the gradient steps);
+- ``clip_scale="geppo"`` multiplies the clip range by GePPO's ``2 / (M + 1)`` (M = ``replay_rollouts``), which keeps
+  the total policy change per sample over its life in the replay at PPO's; a number multiplies it by that number
+  (``1.0``: PPO's clip range as it is);
+- the step size is the entry's own (``lr_adaptation=None``) unless a rule is named; with ``"tv"`` or ``"kl"``,
+  ``lr_bounds`` defaults to ``(lr_floor * lr, lr_ceiling * lr)`` around the entry's initial rate.
+
+Every OffPolicyPPO choice the rule makes is written into the result, so a later class default cannot change what a
+converted entry trains. The result is again a zoo entry (strings for ``policy_kwargs``, ``"lin_x"`` schedules), for
+``hyperparams/offppo.yml``, the zoo's ``-conf`` or :func:`benchmarks.envs.preprocess_hyperparams`.
+"""
+
+import inspect
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from stable_baselines3 import PPO
+
+#: The keys of a zoo entry that are not constructor arguments (the zoo's ExperimentManager reads them).
+ZOO_ONLY_KEYS = frozenset(
+    {
+        "n_timesteps",
+        "n_envs",
+        "normalize",
+        "policy",
+        "env_wrapper",
+        "vec_env_wrapper",
+        "frame_stack",
+        "callback",
+        "env_kwargs",
+        "monitor_kwargs",
+        "normalize_kwargs",
+    }
+)
+#: PPO's constructor arguments that the rule fills in with SB3 PPO's default when the entry leaves them out:
+#: those whose OffPolicyPPO default differs from PPO's, or that the rule reads.
+PPO_DEFAULTED_KEYS = (
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "learning_rate",
+    "gamma",
+    "gae_lambda",
+    "clip_range",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+)
+MINIBATCH_RULES = ("fixed_count", "fixed_size")
+CLIP_SCALES = ("geppo",)
+
+
+def ppo_defaults() -> dict[str, Any]:
+    """SB3 PPO's defaults of :data:`PPO_DEFAULTED_KEYS`, read from the installed ``PPO.__init__``."""
+    parameters = inspect.signature(PPO.__init__).parameters
+    return {key: parameters[key].default for key in PPO_DEFAULTED_KEYS}
+
+
+def _scale_schedule(value: Any, factor: float, name: str) -> Any:
+    """A zoo schedule (a number or ``"lin_<x>"``) times ``factor``, in the same form."""
+    if isinstance(value, str):
+        if not value.startswith("lin_"):
+            raise ValueError(f"{name} must be a number or a 'lin_<x>' schedule, got {value!r}")
+        return f"lin_{float(value[len('lin_') :]) * factor:.10g}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a number or a 'lin_<x>' schedule, got {value!r}")
+    return float(value) * factor
+
+
+def _initial_rate(value: Any) -> float:
+    if isinstance(value, str):
+        return float(value[len("lin_") :]) if value.startswith("lin_") else float(value)
+    return float(value)
+
+
+def from_ppo_hyperparams(
+    entry: Mapping[str, Any],
+    replay_rollouts: int = 3,
+    minibatches: str = "fixed_count",
+    clip_scale: str | float = "geppo",
+    lr_adaptation: str | None = None,
+    lr_floor: float = 1.0,
+    lr_ceiling: float = 10.0,
+    advantage: str = "paper",
+) -> dict[str, Any]:
+    """
+    An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring).
+
+    :param entry: a PPO entry in rl-zoo3's format (``hyperparams/ppo.yml``'s value for one env); not modified
+    :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)
+    :param minibatches: ``"fixed_count"`` (PPO's minibatches per epoch, each ``M`` times as large) or
+        ``"fixed_size"`` (PPO's minibatch size)
+    :param clip_scale: ``"geppo"`` (``2 / (M + 1)``) or a positive number that multiplies PPO's clip range
+    :param lr_adaptation: ``None`` (the entry's rate schedule as it is), ``"tv"`` or ``"kl"``
+        (:mod:`sb3_offppo.step_size`)
+    :param lr_floor: with a rule, the lower bound of the adapted rate as a multiple of the entry's initial rate
+    :param lr_ceiling: with a rule, the upper bound, as a multiple of the entry's initial rate
+    :param advantage: OffPolicyPPO's ``advantage`` (``"paper"`` or ``"gae"``)
+    :return: the OffPolicyPPO entry, with ``replay_rollouts`` (the zoo integration's key) and every reuse choice
+    """
+    if not isinstance(entry, Mapping):
+        raise ValueError(f"entry must be a mapping (a zoo PPO entry), got {type(entry).__name__}")
+    if isinstance(replay_rollouts, bool) or not isinstance(replay_rollouts, int) or replay_rollouts < 1:
+        raise ValueError(f"replay_rollouts must be an int >= 1, got {replay_rollouts!r}")
+    if minibatches not in MINIBATCH_RULES:
+        raise ValueError(f"minibatches must be one of {MINIBATCH_RULES}, got {minibatches!r}")
+    if isinstance(clip_scale, str):
+        if clip_scale not in CLIP_SCALES:
+            raise ValueError(f"clip_scale must be 'geppo' or a positive number, got {clip_scale!r}")
+        clip_factor = 2.0 / (replay_rollouts + 1)
+    elif isinstance(clip_scale, bool) or not isinstance(clip_scale, (int, float)) or not clip_scale > 0:
+        raise ValueError(f"clip_scale must be 'geppo' or a positive number, got {clip_scale!r}")
+    else:
+        clip_factor = float(clip_scale)
+    if lr_adaptation not in (None, "tv", "kl"):
+        raise ValueError(f"lr_adaptation must be None, 'tv' or 'kl', got {lr_adaptation!r}")
+    if not (0 < lr_floor <= lr_ceiling) or not math.isfinite(lr_ceiling):
+        raise ValueError(f"lr_floor and lr_ceiling must satisfy 0 < lr_floor <= lr_ceiling, got {lr_floor}, {lr_ceiling}")
+    if "buffer_size" in entry or "replay_rollouts" in entry:
+        raise ValueError("entry already sizes a replay (buffer_size/replay_rollouts): it is not a PPO entry")
+
+    result = dict(entry)
+    for key, default in ppo_defaults().items():
+        result.setdefault(key, default)
+    if minibatches == "fixed_count":
+        result["batch_size"] = int(result["batch_size"]) * replay_rollouts
+    result["clip_range"] = _scale_schedule(result["clip_range"], clip_factor, "clip_range")
+    result.update(
+        replay_rollouts=replay_rollouts,
+        sampling="all",
+        segment_length=None,
+        advantage=advantage,
+        weight_cap=None,
+        advantage_normalization="unweighted",
+        lr_adaptation=lr_adaptation,
+        lr_target=None,
+        lr_adaptation_factor=None,
+        lr_adaptation_scope="all",
+        log_std_change_limit=None,
+        min_rollout_ess=None,
+    )
+    rate = _initial_rate(result["learning_rate"])
+    # Without a rule the bounds are unused; they are still written so the entry pins every choice.
+    result["lr_bounds"] = [lr_floor * rate, lr_ceiling * rate] if lr_adaptation is not None else [1e-6, 1e-2]
+    return result
