@@ -4,6 +4,7 @@ checkpoints at update boundaries, stopping on request, and resuming from the las
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import pickle
 import random
@@ -313,10 +314,35 @@ def limit_threads() -> None:
 #: the experiment; ``hyperparams`` holds the values. A run started in one checkout resumes in another.
 PROVENANCE_FIELDS = frozenset({"hyperparams_source"})
 
+#: Pins added to grid files after some of their runs had started, with the value those runs trained with (the
+#: class default of the time; ``None``: the argument was off or did not exist yet, as sb3_offppo's LEGACY_VALUES
+#: says for a saved model). A run whose ``spec.json`` lacks the key and whose grid now pins it to this value is the
+#: same experiment; a pin to any other value is not.
+LATER_PINS: dict[str, Any] = {
+    "advantage_normalization": "unweighted",
+    "lr_adaptation": None,
+    "lr_target": None,
+    "lr_adaptation_factor": None,
+    "lr_bounds": [1.0e-6, 1.0e-2],
+    "lr_adaptation_scope": "all",
+    "log_std_change_limit": None,
+    "min_rollout_ess": None,
+}
+
 
 def different_experiment_fields(stored: dict[str, Any], spec: dict[str, Any]) -> list[str]:
-    """The fields, provenance aside, in which a run folder's ``spec.json`` differs from the spec to run."""
-    return sorted(k for k in (set(stored) | set(spec)) - PROVENANCE_FIELDS if stored.get(k) != spec.get(k))
+    """The fields, provenance aside, in which a run folder's ``spec.json`` differs from the spec to run; a
+    hyperparameter is named as ``hyperparams.<key>``. A hyperparameter that ``stored`` lacks and ``spec`` pins to
+    the value the run had (:data:`LATER_PINS`) is no difference."""
+    spec = json.loads(json.dumps(spec))  # as spec.json would hold it (a tuple reads back as a list)
+    fields = [k for k in (set(stored) | set(spec)) - PROVENANCE_FIELDS - {"hyperparams"} if stored.get(k) != spec.get(k)]
+    stored_hp, spec_hp = stored.get("hyperparams") or {}, spec.get("hyperparams") or {}
+    for key in sorted(set(stored_hp) | set(spec_hp)):
+        if key not in stored_hp and key in LATER_PINS and spec_hp[key] == LATER_PINS[key]:
+            continue
+        if key not in stored_hp or key not in spec_hp or stored_hp[key] != spec_hp[key]:
+            fields.append(f"hyperparams.{key}")
+    return sorted(fields)
 
 
 def run_one(
@@ -340,7 +366,9 @@ def run_one(
         stored = read_json(run_dir / "spec.json")
         diff = different_experiment_fields(stored, spec.to_dict())
         if diff:
-            raise ValueError(f"{run_dir} holds a different experiment (fields {diff} differ); move it away to rerun")
+            raise ValueError(
+                f"{run_dir} holds a different experiment ({', '.join(diff)} differ from its spec.json); move it away to rerun"
+            )
     else:
         atomic_write_json(run_dir / "spec.json", spec.to_dict())
     if stop_requested(root, deadline):

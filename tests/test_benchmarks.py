@@ -113,16 +113,6 @@ def test_committed_grids_resolve_against_the_hyperparameter_files(grid: Path) ->
         assert len({s.seed for s in specs if s.variant == "offppo"}) >= 5
 
 
-#: Pins added to grid files after some of their runs had started (each grid's comment says so). Those runs'
-#: spec.json lacks the key; they ran with this value, the class default of the time. A later pin to null
-#: ("off", or an argument that did not exist yet) is accepted the same way.
-LATER_PINS: dict[str, Any] = {
-    "advantage_normalization": "unweighted",
-    "lr_bounds": [1.0e-6, 1.0e-2],
-    "lr_adaptation_scope": "all",
-}
-
-
 def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
     """A change to a hyperparameter file or a grid may not silently change what a committed run stands for.
 
@@ -142,9 +132,8 @@ def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
             continue
         assert run_dir in resolved, f"{run_dir}: no grid file resolves to this run folder"
         stored, spec = json.loads(stored_path.read_text()), resolved[run_dir]
-        for key, value in spec["hyperparams"].items():
-            if key not in stored["hyperparams"] and (value is None or LATER_PINS.get(key) == value):
-                stored["hyperparams"][key] = value
+        # Pins added to a grid after its runs started count as the same experiment where they pin what the run
+        # had (training.LATER_PINS), as the runner's resume accepts them.
         if fields := training.different_experiment_fields(stored, spec):
             differing.append((run_dir, fields))
         checked += 1
@@ -153,6 +142,40 @@ def test_committed_runs_are_what_their_grid_files_resolve_to_now() -> None:
 
 # --------------------------------------------------------------------------------------------------------------
 # Runner: layout, skip, resume
+
+
+def test_runner_resumes_a_run_whose_grid_gained_a_pin_of_the_value_it_had(tmp_path: Path) -> None:
+    """Issue 41, item 2: a grid that pins a key after some of its runs started still resumes them where the pin
+    is the value they trained with (training.LATER_PINS); any other difference is refused, naming the key."""
+    grid = write_grid(
+        tmp_path,
+        "pins",
+        {"offppo": {"algo": "offppo", "hyperparams": None, "overrides": {"n_steps": 64, "batch_size": 32}}},
+        seeds=[0],
+    )
+    results = tmp_path / "results"
+
+    def resume_with(pins: dict[str, Any]) -> str:
+        _, (spec,) = grid_spec.load_grid(grid)
+        now = spec.to_dict()
+        now["hyperparams"].update(pins)
+        # A deadline in the past: run_one checks spec.json, then stops before training.
+        return training.run_one(now, str(results), deadline=0.0)
+
+    _, (spec,) = grid_spec.load_grid(grid)
+    run_dir = results / spec.run_dir
+    run_dir.mkdir(parents=True)
+    storage.atomic_write_json(run_dir / "spec.json", spec.to_dict())  # the run as it started: no such pins
+
+    accepted = {"advantage_normalization": "unweighted", "lr_bounds": (1e-6, 1e-2), "log_std_change_limit": None}
+    assert resume_with(accepted).endswith("not started (stop requested)")
+    for key, value in [("advantage_normalization", "weighted"), ("lr_bounds", [1e-5, 1e-2]), ("weight_cap", None)]:
+        with pytest.raises(ValueError, match=rf"hyperparams\.{key} differ"):
+            resume_with({key: value})
+    with pytest.raises(ValueError, match=r"hyperparams\.n_steps differ"):
+        resume_with({"n_steps": 128})
+    # The stored spec is left as the run started.
+    assert "advantage_normalization" not in json.loads((run_dir / "spec.json").read_text())["hyperparams"]
 
 
 def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> None:
