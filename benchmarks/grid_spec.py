@@ -93,12 +93,12 @@ def parse_seeds(value: str | int | Sequence[int]) -> list[int]:
 
 
 #: ``hyperparams_dir: rl_zoo3`` names the installed rl-zoo3's own hyperparameter files (its tuned ``ppo.yml`` ...).
-ZOO_HYPERPARAMS_DIR = "rl_zoo3"
+ZOO_HYPERPARAMS_NAME = "rl_zoo3"
 
 
 def resolve_hyperparams_dir(value: str | Path) -> Path:
     """A grid's ``hyperparams_dir``: ``rl_zoo3`` (the installed zoo's files), else a folder relative to the repo root."""
-    if str(value) == ZOO_HYPERPARAMS_DIR:
+    if str(value) == ZOO_HYPERPARAMS_NAME:
         import rl_zoo3
 
         return Path(rl_zoo3.__file__).resolve().parent / "hyperparams"

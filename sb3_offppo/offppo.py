@@ -386,10 +386,18 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         rollout = self.n_steps * self.n_envs
         if self.normalize_advantage and rollout < 2:
             raise ValueError(f"n_steps * n_envs must be >= 2 with normalize_advantage=True, got {rollout}")
-        if self.batch_size > rollout:
-            raise ValueError(
-                f"batch_size must be <= the samples of one update, n_steps * n_envs = {rollout}, got {self.batch_size}"
+        # With sampling="all" an update takes everything stored, up to the replay's capacity: a minibatch may be
+        # larger than one rollout (a PPO entry's batch_size times M, from_ppo_hyperparams), and the first updates,
+        # with less stored, take their data in one minibatch, as PPO does when batch_size exceeds its rollout.
+        capacity = self.buffer_size if self.buffer_size is not None else self._default_replay_rollouts * rollout
+        update_samples = capacity if self.sampling == "all" else rollout
+        if self.batch_size > update_samples:
+            what = (
+                "the replay's capacity, buffer_size"
+                if self.sampling == "all"
+                else "the samples of one update, n_steps * n_envs"
             )
+            raise ValueError(f"batch_size must be <= {what} = {update_samples}, got {self.batch_size}")
         if self.buffer_size is not None and self.buffer_size < rollout:
             raise ValueError(
                 f"buffer_size must be >= one rollout, n_steps * n_envs = {rollout} transitions, got {self.buffer_size}"

@@ -95,9 +95,10 @@ def test_register_makes_offppo_a_zoo_algorithm() -> None:
     [
         ("offppo", "Walker2d-v4", HYPERPARAMS_DIR / "offppo.yml"),
         ("offppo", "Acrobot-v1", HYPERPARAMS_DIR / "offppo.yml"),  # its `default` entry
-        ("ppo", "Hopper-v5", HYPERPARAMS_DIR / "ppo.yml"),
-        ("td3", "Ant-v4", HYPERPARAMS_DIR / "td3.yml"),
-        ("sac", "Pendulum-v1", ZOO_HYPERPARAMS / "sac.yml"),  # not in ours: the zoo's file
+        # The baselines read the zoo's own tuned files, as a zoo user expects (issue 39)
+        ("ppo", "Hopper-v5", ZOO_HYPERPARAMS / "ppo.yml"),
+        ("td3", "Ant-v4", ZOO_HYPERPARAMS / "td3.yml"),
+        ("sac", "Pendulum-v1", ZOO_HYPERPARAMS / "sac.yml"),
         ("a2c", "CartPole-v1", ZOO_HYPERPARAMS / "a2c.yml"),
     ],
 )
@@ -247,10 +248,12 @@ def test_hopper_with_zoo_flags_and_baseline_comparison(tmp_path: Path, monkeypat
     assert_zoo_layout(run_dir, "Hopper-v4", n_monitors=1)
     assert (run_dir / "rl_model_512_steps.zip").is_file() and (run_dir / "rl_model_1024_steps.zip").is_file()
     assert list((tmp_path / "tb" / "Hopper-v4").glob("OffPolicyPPO_1/events.out.tfevents.*"))
-    # The PPO baseline through the same entry point, into the same log folder
+    # The PPO baseline through the same entry point, into the same log folder: the zoo's own tuned entry
     output = run(train_script("--algo", "ppo", *common, "-params", "n_steps:512", "batch_size:64"), cwd=tmp_path)
-    assert "Loading hyperparameters from: " + str(HYPERPARAMS_DIR / "ppo.yml") in output
+    assert "Loading hyperparameters from: " + str(ZOO_HYPERPARAMS / "ppo.yml") in output
     assert_zoo_layout(logs / "ppo" / "Hopper-v4_1", "Hopper-v4", n_monitors=1)
+    config = yaml.load((logs / "ppo" / "Hopper-v4_1" / "Hopper-v4" / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert dict(config)["normalize"] is True  # the zoo's Hopper-v4 entry, not the paper-settings file
 
     # The zoo's plots read both (run in this process: they parse sys.argv like the scripts)
     matplotlib.use("Agg")

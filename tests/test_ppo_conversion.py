@@ -1,0 +1,199 @@
+"""from_ppo_hyperparams: a tuned PPO entry -> an OffPolicyPPO entry with reuse (issue 39), in the runner and the zoo."""
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch as th
+import yaml
+
+pytest.importorskip("rl_zoo3", reason="the conversion reads rl-zoo3 entries: pip install 'sb3-offppo[zoo]'")
+
+import rl_zoo3
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from benchmarks.envs import make_env, preprocess_hyperparams
+from benchmarks.grid_spec import RunSpec, load_grid
+from sb3_offppo import OffPolicyPPO, from_ppo_hyperparams
+from sb3_offppo.zoo import ExperimentManager, convert_ppo_entry, register
+
+REPO = Path(__file__).resolve().parents[1]
+ZOO_PPO = yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / "ppo.yml").read_text())
+MUJOCO = ["HalfCheetah-v4", "Hopper-v4", "Walker2d-v4", "Ant-v4", "Swimmer-v4", "Humanoid-v4"]
+# SB3 PPO's documented defaults (stable_baselines3/ppo/ppo.py), written out as the independent reference.
+SB3_PPO_DEFAULTS = dict(
+    n_steps=2048,
+    batch_size=64,
+    n_epochs=10,
+    learning_rate=3e-4,
+    gamma=0.99,
+    gae_lambda=0.95,
+    clip_range=0.2,
+    ent_coef=0.0,
+    vf_coef=0.5,
+    max_grad_norm=0.5,
+)
+
+
+def build(algo: str, hyperparams: dict[str, Any], env_id: str, seed: int = 0) -> Any:
+    """A model as the benchmark runner builds it (benchmarks.training._train), without training."""
+    hyperparams = {k: v for k, v in hyperparams.items() if k != "n_timesteps"}  # load_grid takes it out
+    spec = RunSpec("t", "v", algo, env_id, seed, 1000, hyperparams, "test", 1000, 1, 1000, 0)
+    hp, settings = preprocess_hyperparams(spec)
+    env = make_env(spec, settings, seed=seed)
+    cls = OffPolicyPPO if algo == "offppo" else PPO
+    return cls(env=env, seed=seed, device="cpu", **hp)
+
+
+@pytest.mark.mujoco
+@pytest.mark.parametrize("env_id", MUJOCO)
+def test_every_ppo_setting_reaches_offppo(env_id: str) -> None:
+    entry = dict(ZOO_PPO[env_id])
+    ppo = build("ppo", entry, env_id)
+    off = build("offppo", from_ppo_hyperparams(entry), env_id)
+    for name in ("n_steps", "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm", "n_envs"):
+        assert getattr(off, name) == getattr(ppo, name), name
+    assert off.lr_schedule(1.0) == ppo.lr_schedule(1.0) and off.lr_schedule(0.3) == ppo.lr_schedule(0.3)
+    # The two knobs the reuse geometry rescales (M = 3: minibatches 3 times as large, clip times 2 / (M + 1))
+    assert off.batch_size == 3 * ppo.batch_size
+    assert off.clip_range(1.0) == pytest.approx(0.5 * ppo.clip_range(1.0), rel=1e-12)
+    assert off.buffer_size == 3 * ppo.n_steps * ppo.n_envs and off.sampling == "all" and off.lr_adaptation is None
+    # VecNormalize as the zoo sets it (gamma from the entry)
+    assert isinstance(off.env, VecNormalize) and isinstance(ppo.env, VecNormalize)
+    assert off.env.gamma == ppo.env.gamma and off.env.norm_reward and off.env.norm_obs
+    # The policy: network, activation, ortho_init and log_std_init, and, with the same seed, the same initial weights
+    # OffPolicyPPO adds only Adam's fused kernel (a speed choice); eps stays SB3's 1e-5
+    assert {k: v for k, v in off.policy_kwargs.items() if k != "optimizer_kwargs"} == ppo.policy_kwargs
+    assert off.policy.optimizer.defaults["eps"] == ppo.policy.optimizer.defaults["eps"] == 1e-5
+    assert off.policy.ortho_init == ppo.policy.ortho_init and off.policy.net_arch == ppo.policy.net_arch
+    assert off.policy.activation_fn is ppo.policy.activation_fn
+    ppo_state, off_state = ppo.policy.state_dict(), off.policy.state_dict()
+    assert ppo_state.keys() == off_state.keys()
+    for key in ppo_state:
+        assert th.equal(ppo_state[key], off_state[key]), key
+    ppo.env.close()
+    off.env.close()
+
+
+def test_ppo_defaults_fill_what_the_entry_leaves_out() -> None:
+    converted = from_ppo_hyperparams({"normalize": True, "policy": "MlpPolicy"})  # the zoo's Ant-v4 entry, in effect
+    for key, value in SB3_PPO_DEFAULTS.items():
+        expected = {"batch_size": 3 * value, "clip_range": value * 2 / 4}.get(key, value)
+        assert converted[key] == pytest.approx(expected), key
+    assert converted["normalize"] is True and converted["replay_rollouts"] == 3
+
+
+def test_rule_arguments() -> None:
+    entry = {"n_steps": 256, "batch_size": 32, "clip_range": "lin_0.3", "learning_rate": "lin_1e-4", "ent_coef": 0.01}
+    five = from_ppo_hyperparams(entry, replay_rollouts=5, minibatches="fixed_size", clip_scale="geppo")
+    assert five["batch_size"] == 32 and five["clip_range"] == "lin_0.1" and five["replay_rollouts"] == 5
+    assert five["learning_rate"] == "lin_1e-4" and five["ent_coef"] == 0.01
+    assert from_ppo_hyperparams(entry, clip_scale=1.0)["clip_range"] == "lin_0.3"
+    tv = from_ppo_hyperparams(entry, lr_adaptation="tv", lr_floor=1.0, lr_ceiling=10.0)
+    assert tv["lr_adaptation"] == "tv" and tv["lr_bounds"] == pytest.approx([1e-4, 1e-3])
+    assert entry == {"n_steps": 256, "batch_size": 32, "clip_range": "lin_0.3", "learning_rate": "lin_1e-4", "ent_coef": 0.01}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"replay_rollouts": 0}, "replay_rollouts"),
+        ({"replay_rollouts": 2.0}, "replay_rollouts"),
+        ({"minibatches": "half"}, "minibatches"),
+        ({"clip_scale": "ppo"}, "clip_scale"),
+        ({"clip_scale": -1.0}, "clip_scale"),
+        ({"lr_adaptation": "adam"}, "lr_adaptation"),
+        ({"lr_floor": 2.0, "lr_ceiling": 1.0}, "lr_floor"),
+    ],
+)
+def test_bad_arguments_name_the_parameter(kwargs: dict[str, Any], name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        from_ppo_hyperparams({"n_steps": 64}, **kwargs)
+
+
+def test_bad_entries() -> None:
+    with pytest.raises(ValueError, match="entry must be a mapping"):
+        from_ppo_hyperparams([("n_steps", 64)])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="not a PPO entry"):
+        from_ppo_hyperparams({"n_steps": 64, "replay_rollouts": 2})
+    with pytest.raises(ValueError, match="clip_range"):
+        from_ppo_hyperparams({"clip_range": "exp_0.2"})
+
+
+def test_zoo_integration_converts_a_from_ppo_entry(tmp_path: Path) -> None:
+    register()
+    ppo_file = tmp_path / "my_ppo.yml"
+    ppo_file.write_text(
+        yaml.safe_dump(
+            {"CartPole-v1": {"policy": "MlpPolicy", "n_steps": 64, "batch_size": 32, "ent_coef": 0.02, "n_timesteps": 1000}}
+        )
+    )
+    config = tmp_path / "offppo.yml"
+    config.write_text(
+        yaml.safe_dump({"CartPole-v1": {"from_ppo": {"ppo_file": str(ppo_file), "replay_rollouts": 2}, "n_epochs": 3}})
+    )
+    manager = ExperimentManager(
+        argparse.Namespace(),
+        "offppo",
+        "CartPole-v1",
+        str(tmp_path),
+        eval_freq=-1,
+        config=str(config),
+        hyperparams={"gamma": 0.9},
+    )
+    result = manager.setup_experiment()
+    assert result is not None
+    model, saved = result
+    assert isinstance(model, OffPolicyPPO)
+    assert model.batch_size == 64 and model.buffer_size == 2 * 64 and model.ent_coef == 0.02
+    assert model.n_epochs == 3 and model.gamma == 0.9  # the entry's own keys and -params override the rule
+    assert model.clip_range(1.0) == pytest.approx(0.2 * 2 / 3)
+    assert saved["replay_rollouts"] == 2 and "from_ppo" not in saved
+    assert model.env is not None
+    model.env.close()
+
+
+def test_zoo_integration_defaults_to_the_zoos_ppo_file() -> None:
+    converted = convert_ppo_entry({"from_ppo": {"replay_rollouts": 3}}, "HalfCheetah-v4")
+    assert converted == from_ppo_hyperparams(ZOO_PPO["HalfCheetah-v4"], replay_rollouts=3)
+    with pytest.raises(ValueError, match="from_ppo must be a mapping"):
+        convert_ppo_entry({"from_ppo": 3}, "HalfCheetah-v4")
+
+
+def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
+    _, specs = load_grid(REPO / "benchmarks" / "grids" / "zoo_screen.yml", envs=["Walker2d-v4"], seeds=[0])
+    by_variant = {spec.variant: spec for spec in specs}
+    assert by_variant["ppo_zoo"].hyperparams == {k: v for k, v in ZOO_PPO["Walker2d-v4"].items() if k != "n_timesteps"}
+    expected = from_ppo_hyperparams(ZOO_PPO["Walker2d-v4"], replay_rollouts=3, clip_scale="geppo")
+    expected.pop("n_timesteps")
+    assert by_variant["offppo_zoo_geppo"].hyperparams == expected
+    assert by_variant["offppo_zoo_fullclip"].hyperparams["clip_range"] == ZOO_PPO["Walker2d-v4"]["clip_range"]
+    bad = tmp_path / "bad.yml"
+    bad.write_text(
+        yaml.safe_dump(
+            {
+                "name": "b",
+                "envs": ["Hopper-v4"],
+                "seeds": [0],
+                "n_timesteps": 10,
+                "hyperparams_dir": "rl_zoo3",
+                "variants": {"x": {"algo": "ppo", "from_ppo_hyperparams": {}}},
+            }
+        )
+    )
+    with pytest.raises(ValueError, match="from_ppo_hyperparams converts to offppo"):
+        load_grid(bad)
+
+
+def test_minibatch_larger_than_a_rollout_with_sampling_all() -> None:
+    # The zoo's Humanoid-v4 PPO (batch 256, n_steps 512) becomes minibatches of 768 over a 1536-sample replay.
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=96, buffer_size=192, n_epochs=2, seed=0)
+    model.learn(3 * 64)
+    # Updates on 64, 128 and 192 stored samples: 1, 2 and 2 minibatches per epoch, 2 epochs each
+    assert model._n_updates == 3 * 2
+    with pytest.raises(ValueError, match="batch_size must be <= the replay's capacity, buffer_size = 192"):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=193, buffer_size=192)
+    with pytest.raises(ValueError, match="batch_size must be <= the samples of one update"):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=96, buffer_size=192, sampling="stratified")
