@@ -37,6 +37,7 @@ from sb3_offppo.objective import (
 )
 from sb3_offppo.std_bound import LogStdBoundMixin
 from sb3_offppo.step_size import AdaptiveStepSizeMixin
+from sb3_offppo.terminal_observation import ORIGINAL_TERMINAL_OBSERVATION_KEY, keep_original_terminal_observations
 from sb3_offppo.vtrace import successor_values, vtrace
 
 SelfOffPolicyPPO = TypeVar("SelfOffPolicyPPO", bound="OffPolicyPPO")
@@ -539,8 +540,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         Follows SB3 2.9.2 ``OnPolicyAlgorithm.collect_rollouts``. What differs:
         - only the actor runs (no value is needed at collection: values are recomputed at update);
         - stored: the unclipped action, ``log mu``, terminated and truncated separately, the
-          terminal observation of truncated steps, and under VecNormalize the original
-          observations and rewards; no ``gamma * V(terminal_obs)`` is folded into rewards;
+          terminal observation of truncated steps, and under VecNormalize the original observations
+          (terminal ones too: ``terminal_observation.py``) and rewards; no ``gamma * V(terminal_obs)``
+          is folded into rewards;
         - the step is stored before ``callback.on_step()``, so a callback that stops training
           leaves a replay consistent with the env;
         - non-finite observations or rewards raise ``ValueError``.
@@ -552,6 +554,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.policy.set_training_mode(False)
 
         vec_normalize = self.get_vec_normalize_env()
+        if vec_normalize is not None:
+            # VecNormalize clips the terminal observations it passes on: keep the original ones (terminal_observation.py).
+            keep_original_terminal_observations(vec_normalize)
         last_original_obs = vec_normalize.get_original_obs() if vec_normalize is not None else self._last_obs
         # The env may have been reset or replaced since the replay's newest step: cut the stream there.
         rollout_buffer.mark_stream_break(last_original_obs)  # type: ignore[arg-type]
@@ -630,7 +635,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                         truncated[idx], terminated[idx] = False, True
                         continue
                     if vec_normalize is not None:
-                        terminal_obs = vec_normalize.unnormalize_obs(terminal_obs)
+                        terminal_obs = infos[idx][ORIGINAL_TERMINAL_OBSERVATION_KEY]
                     terminal_observations[idx] = terminal_obs
 
                 rollout_buffer.add(
