@@ -1,0 +1,105 @@
+"""The replay under VecNormalize (issue 39, item 3): raw observations and rewards stored, normalised with the current
+statistics at each update; a model saved with its statistics and its replay continues exactly as if uninterrupted."""
+
+import pathlib
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_offppo import OffPolicyPPO
+
+# 3 rollouts of 64 steps in the replay, every stored sample in every update (the reuse configuration, small).
+SETTINGS = dict(n_steps=64, batch_size=48, n_epochs=2, buffer_size=3 * 64, seed=0, device="cpu")
+
+
+def normalized_env(seed: int) -> VecNormalize:
+    return VecNormalize(make_vec_env("Pendulum-v1", n_envs=2, seed=seed), gamma=0.99)
+
+
+def rng_state() -> dict[str, Any]:
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": th.get_rng_state()}
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    th.set_rng_state(state["torch"])
+
+
+def test_replay_stores_raw_data_and_updates_normalise_it_with_the_current_statistics() -> None:
+    env = normalized_env(seed=1)
+    model = OffPolicyPPO("MlpPolicy", env, **SETTINGS).learn(2 * 64 * 2)
+    replay = model.replay_buffer
+    stored = replay.observations[: replay.size()]
+    # Pendulum's raw observations are cos, sin in [-1, 1] and the angular velocity in [-8, 8]; normalised ones are
+    # centred on the running mean: the stored ones are the raw ones.
+    assert np.all(np.abs(stored[..., :2]) <= 1.0 + 1e-6) and np.abs(stored[..., 2]).max() > 1.0
+    assert np.all(replay.rewards[: replay.size()] <= 0.0)  # Pendulum's raw rewards are costs, <= 0
+    np.testing.assert_allclose(
+        env.normalize_obs(stored), np.clip((stored - env.obs_rms.mean) / np.sqrt(env.obs_rms.var + env.epsilon), -10, 10)
+    )
+    env.close()
+
+
+@pytest.mark.parametrize("fast_policy", [False, True])
+def test_model_saved_with_its_statistics_and_replay_continues_exactly(
+    fast_policy: bool, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Bit for bit on SB3's policy route. The fast route (sb3_offppo/fast_policy.py) computes on the flat-Adam layout,
+    whose parameter views a loaded model only gets at its first update: its matrix products then round differently
+    in the last bit (about 3e-8 here), so there the continued run equals the uninterrupted one to rounding."""
+    monkeypatch.setattr(OffPolicyPPO, "use_fast_policy", fast_policy)
+    exact = not fast_policy
+
+    def assert_same(actual: Any, expected: Any) -> None:
+        if exact:
+            np.testing.assert_array_equal(actual, expected)
+        else:
+            np.testing.assert_allclose(actual, expected, rtol=1e-5, atol=1e-6)
+
+    # The uninterrupted run: 5 rollouts
+    uninterrupted_env = normalized_env(seed=7)
+    uninterrupted = OffPolicyPPO("MlpPolicy", uninterrupted_env, **SETTINGS).learn(5 * 64 * 2)
+
+    # The same run stopped after 3 rollouts: model, replay, statistics and RNG state saved, everything deleted
+    env = normalized_env(seed=7)
+    model = OffPolicyPPO("MlpPolicy", env, **SETTINGS).learn(3 * 64 * 2)
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "replay.pkl")
+    env.save(str(tmp_path / "vecnormalize.pkl"))
+    rng = rng_state()
+    # SB3's VecNormalize does not save its running discounted return of the episodes in progress (__getstate__
+    # drops it; load() starts it at zero, right for the fresh episodes the runner's resume starts). These episodes
+    # go on, so it is carried over by hand.
+    returns = env.returns.copy()
+    raw_env = env.venv  # the episodes go on where they were (the runner resets instead: statistically the same)
+    del model, env
+
+    loaded_env = VecNormalize.load(str(tmp_path / "vecnormalize.pkl"), raw_env)
+    loaded_env.returns = returns
+    # force_reset=False: the model keeps its last observation, so the episodes in progress go on (SB3's default
+    # resets the env on load)
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip", env=loaded_env, device="cpu", force_reset=False)
+    loaded.load_replay_buffer(tmp_path / "replay.pkl")
+    set_rng_state(rng)  # load() reseeds the generators from the saved seed, as SB3's does
+    loaded.learn(2 * 64 * 2, reset_num_timesteps=False)
+
+    assert loaded.num_timesteps == uninterrupted.num_timesteps == 5 * 64 * 2
+    for key, value in uninterrupted.policy.state_dict().items():
+        assert_same(loaded.policy.state_dict()[key].numpy(), value.numpy())
+    assert_same(loaded.replay_buffer.observations, uninterrupted.replay_buffer.observations)
+    assert_same(loaded.replay_buffer.behaviour_log_probs, uninterrupted.replay_buffer.behaviour_log_probs)
+    assert_same(loaded.replay_buffer.rewards, uninterrupted.replay_buffer.rewards)
+    for name in ("obs_rms", "ret_rms"):
+        stats, expected = getattr(loaded_env, name), getattr(uninterrupted_env, name)
+        assert_same(stats.mean, expected.mean)
+        assert_same(stats.var, expected.var)
+        assert stats.count == expected.count
+    assert_same(loaded.lr_scale, uninterrupted.lr_scale)
+    loaded_env.close()
+    uninterrupted_env.close()
