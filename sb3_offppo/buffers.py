@@ -167,6 +167,14 @@ class BehaviourReplayBuffer:
         """Number of stored steps per env column."""
         return self.capacity if self.full else self.pos
 
+    def newest_rollout_steps(self, rollout_id: int) -> int:
+        """How many of the newest rows (steps per env) rollout ``rollout_id`` collected: 0 unless it collected the
+        newest row."""
+        size = self.size()
+        ids = self.rollout_ids[(self._oldest_row() + np.arange(size)) % self.capacity]  # oldest first
+        others = np.flatnonzero(ids != rollout_id)
+        return int(size - (others[-1] + 1 if others.size else 0))
+
     def _oldest_row(self) -> int:
         return self.pos if self.full else 0
 
@@ -310,7 +318,8 @@ class BehaviourReplayBuffer:
         """Starts of the segments that use every stored transition in exactly one update.
 
         Each rollout (the ``rollout_steps`` rows of a column collected together; the newest rollout is the
-        newest ``rollout_steps`` rows) is cut into blocks of ``length``. When a rollout is first sampled, a
+        newest ``rollout_steps`` rows, so every rollout must have all its rows: OffPolicyPPO completes a rollout that
+        a callback stopped before it samples again) is cut into blocks of ``length``. When a rollout is first sampled, a
         permutation of its blocks is drawn for each env and kept in :attr:`block_orders` (saved with the
         replay); it splits the blocks into ``n_ages`` groups (``np.array_split``: sizes differ by at most one,
         the larger first). Group ``j`` is used in the update at which the rollout is ``j`` rollouts old. Over

@@ -191,7 +191,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         drawn so that every stored transition is used in exactly one update:
         each rollout is cut into blocks of ``segment_length``, and a random order drawn once per rollout
         assigns each block the age at which it is used; every update takes about ``K / R`` samples of each of
-        the ``R`` stored rollouts), ``"uniform"`` (``n_steps / segment_length`` segments per env at uniform
+        the ``R`` stored rollouts; a rollout that a callback stopped is completed by the next collection, which
+        then takes only the steps it lacks, so that this holds across the stop too), ``"uniform"``
+        (``n_steps / segment_length`` segments per env at uniform
         positions in the replay, ``K`` samples: each transition is used once in expectation, but about 17%
         of them never, in a 2-rollout replay; the default of 0.1 and main.yml's pin), or
         ``"newest_plus_uniform"`` (the newest rollout plus as many uniformly drawn steps: ``2K``). ``"all"``
@@ -317,6 +319,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.advantage = advantage
         # Rollouts collected so far: the "time" of the replay, for the data-age diagnostic.
         self._n_rollouts = 0
+        # The id of the rollout being collected, until its collection returns (collect_rollouts); None otherwise.
+        self._stopped_rollout: int | None = None
         # Diagnostics of the last update (also logged as train/<key>).
         self.last_update_stats: dict[str, float] = {}
         self._validate_arguments()
@@ -544,7 +548,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
           (terminal ones too: ``terminal_observation.py``) and rewards; no ``gamma * V(terminal_obs)``
           is folded into rewards;
         - the step is stored before ``callback.on_step()``, so a callback that stops training
-          leaves a replay consistent with the env;
+          leaves a replay consistent with the env; with ``sampling="stratified"`` the next call completes
+          the stopped rollout (``_stopped_rollout_steps``) instead of starting a new one;
         - non-finite observations or rewards raise ``ValueError``.
         """
         if not isinstance(rollout_buffer, BehaviourReplayBuffer):
@@ -560,9 +565,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         last_original_obs = vec_normalize.get_original_obs() if vec_normalize is not None else self._last_obs
         # The env may have been reset or replaced since the replay's newest step: cut the stream there.
         rollout_buffer.mark_stream_break(last_original_obs)  # type: ignore[arg-type]
-        rollout_id = self._n_rollouts
-
-        n_steps = 0
+        # A rollout that a callback (or an exception) stopped is completed instead of followed by a new one, where
+        # "stratified" needs every rollout whole (issue 41, item 3); then n_steps starts at the steps it holds.
+        n_steps = self._stopped_rollout_steps(rollout_buffer)
+        rollout_id = self._n_rollouts - 1 if n_steps > 0 else self._n_rollouts
         # Sample new weights for the state dependent exploration
         if self.use_sde:
             self.policy.reset_noise(env.num_envs)
@@ -578,7 +584,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         callback.on_rollout_start()
         # Counted only after on_rollout_start, where a callback may save the model (the benchmark runner
         # checkpoints there): a model saved then resumes with this rollout's id, not the next one.
-        self._n_rollouts += 1
+        if rollout_id == self._n_rollouts:
+            self._n_rollouts += 1
+        # Until the rollout has all its steps: a stop or an exception below leaves it marked.
+        self._stopped_rollout = rollout_id
 
         try:
             while n_steps < n_rollout_steps:
@@ -663,10 +672,27 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         finally:
             # However the loop ends (done, a callback's stop, an exception), every row gets its log mu.
             rollout_buffer.flush_log_probs()
+        self._stopped_rollout = None
 
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True
+
+    def _stopped_rollout_steps(self, replay: BehaviourReplayBuffer) -> int:
+        """The steps per env that the replay holds of the newest rollout, if a callback's stop or an exception ended
+        its collection (``_stopped_rollout``, saved with the model; then no update has used it, even when it stopped
+        at its last step) and ``sampling="stratified"`` draws from more than one rollout; else 0 (a new rollout).
+
+        "stratified" reads each rollout as the ``n_steps`` rows counted back from the newest row: a rollout left
+        short would shift every older one, so that an update uses some blocks twice and others never. Completed,
+        the stopped rollout is one rollout again, collected in two parts (perhaps with a reset between, which
+        ``mark_stream_break`` cuts), and every transition is still used in exactly one update. In a one-rollout
+        replay nothing needs it: the next rollout overwrites the stopped one, which no update used, as PPO's next
+        rollout replaces its rollout buffer."""
+        stopped = self._stopped_rollout
+        if stopped is None or stopped != self._n_rollouts - 1 or self.sampling != "stratified" or self._replay_rollouts() == 1:
+            return 0
+        return replay.newest_rollout_steps(stopped)
 
     def _check_finite(self, obs: Any, rewards: np.ndarray) -> None:
         if not np.isfinite(rewards).all():

@@ -696,3 +696,69 @@ def test_min_rollout_ess_leaves_out_the_stale_rollouts_only() -> None:
     assert lenient.last_update_stats["stale_fraction"] == 0.0 and lenient.last_update_stats["n_samples"] == 96
     with pytest.raises(ValueError, match="min_rollout_ess"):
         OffPolicyPPO("MlpPolicy", "Pendulum-v1", min_rollout_ess=1.5, **SMALL)
+
+
+class CounterEnv(gym.Env):
+    """Observes a counter that every reset and step advances (from ``offset``), so each transition is told apart by
+    its stored observation; ``acted`` lists the observations the agent acted on, in order (the stored ones)."""
+
+    observation_space = spaces.Box(-np.inf, np.inf, (1,), np.float32)
+    action_space = spaces.Box(-1, 1, (1,), np.float32)
+
+    def __init__(self, offset: int = 0) -> None:
+        self.t = offset
+        self.acted: list[int] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t += 1
+        return np.array([self.t], np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.acted.append(self.t)
+        self.t += 1
+        return np.array([self.t], np.float32), 0.0, False, False, {}
+
+
+class StopAtStep(BaseCallback):
+    """Stops ``learn()`` at its ``at``-th env step."""
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        return self.n_calls < self.at
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_stratified_uses_every_transition_once_across_a_stopped_rollout(n_envs: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 41, item 3: a callback that stops learn() mid-rollout (and one that stops it at a rollout's last step)
+    leaves the stratified blocks aligned: counted from the observations each update drew, every transition that
+    stayed its whole time in the 3-rollout replay is used in exactly one update."""
+    n_steps, rollouts = 8, 3
+    envs = [CounterEnv(offset=100_000 * index) for index in range(n_envs)]
+    env = DummyVecEnv([lambda env=env: env for env in envs])  # type: ignore[misc]
+    settings = dict(n_steps=n_steps, batch_size=8, n_epochs=1, seed=0, policy_kwargs=dict(net_arch=[8]))
+    model = OffPolicyPPO("MlpPolicy", env, buffer_size=rollouts * n_steps * n_envs, sampling="stratified", **settings)
+    uses: dict[int, int] = {}
+    sample_segments = model.replay_buffer.sample_segments
+
+    def counting(*args, **kwargs):  # type: ignore[no-untyped-def]
+        segments = sample_segments(*args, **kwargs)
+        for value in segments.observations.reshape(-1).numpy().astype(int).tolist():
+            uses[value] = uses.get(value, 0) + 1
+        return segments
+
+    monkeypatch.setattr(model.replay_buffer, "sample_segments", counting)
+    model.learn(4 * n_steps * n_envs)
+    model.learn(10_000, callback=StopAtStep(3))  # 3 of the 5th rollout's 8 steps
+    model.learn(10_000, callback=StopAtStep(5 + 8))  # its other 5, then a whole rollout, stopped at the last step
+    model.learn(model.num_timesteps + 6 * n_steps * n_envs, reset_num_timesteps=False)
+    for column in envs:
+        acted = column.acted
+        assert len(acted) % n_steps == 0  # the stopped rollouts were completed, not started anew
+        lived = acted[rollouts * n_steps : len(acted) - rollouts * n_steps]
+        assert len(lived) >= 6 * n_steps
+        counts = [uses.get(value, 0) for value in lived]
+        assert counts == [1] * len(lived), [(value, count) for value, count in zip(lived, counts, strict=True) if count != 1]
