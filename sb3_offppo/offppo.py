@@ -164,8 +164,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param lr_adaptation: Step-size control from each update's measured policy change
         (:mod:`sb3_offppo.step_size`): ``"kl"`` (rl_games/rsl_rl's rule on the exact ``KL(pi_old || pi_new)``:
         the rate is divided by ``lr_adaptation_factor`` above ``2 * lr_target`` and multiplied below
-        ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``: divided above
-        ``lr_target``, multiplied below ``lr_target / 2``; the default), or ``None`` (the schedule as given). Unlike
+        ``lr_target / 2``), ``"tv"`` (GePPO's rule on ``TV = 0.5 * mean(w * |pi/pi_old - 1|)``, with the untruncated
+        ``w = pi_old/mu`` whatever ``weight_cap``: divided above ``lr_target``, multiplied below ``lr_target / 2``;
+        the default), or ``None`` (the schedule as given). Unlike
         ``target_kl`` it keeps every epoch. The current multiplier is logged as ``train/lr_scale`` and saved.
         With ``lr_adaptation_scope="all"`` it scales SB3's one rate for the policy and the value function.
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
@@ -1094,9 +1095,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             new_distribution = self.policy.get_distribution(batch.observations)
             kl_old_new = distribution_kl(batch.old_distribution, new_distribution.distribution).mean()
             weights = batch.weights
-            # GePPO's total-variation estimate 0.5 * mean(|pi/mu - pi_old/mu|) = 0.5 * mean(w |pi/pi_old - 1|).
+            # GePPO's total-variation estimate 0.5 * mean(|pi/mu - pi_old/mu|) = 0.5 * mean(w |pi/pi_old - 1|), with
+            # the untruncated w = pi_old/mu (issue 41, item 7): weight_cap shapes the objective, not the measurement
+            # that the step-size rule reads (the approximate KL's weights likewise).
+            true_weights = th.exp(batch.log_rhos.reshape(-1))
             new_ratio = th.exp(new_distribution.log_prob(batch.actions) - batch.old_log_prob)
-            total_variation = 0.5 * (weights * (new_ratio - 1).abs()).mean()
+            total_variation = 0.5 * (true_weights * (new_ratio - 1).abs()).mean()
             quantiles = weight_quantiles(weights)
             stats_tensors = {
                 # Means over the update's minibatches (approx_kl: over the last epoch's, as PPO).

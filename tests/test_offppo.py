@@ -585,12 +585,15 @@ def test_lr_adaptation_moves_the_rate_and_survives_save_and_load(tmp_path: pathl
     assert plain.lr_scale == 1.0 and plain.policy.optimizer.param_groups[0]["lr"] == 3e-4
 
 
-def test_total_variation_matches_geppos_form() -> None:
+@pytest.mark.parametrize("weight_cap", [None, 1.0])
+def test_total_variation_matches_geppos_form(weight_cap: float | None) -> None:
     """train/tv is GePPO's 0.5 * mean(|pi/mu - pi_old/mu|) over the update's data, recomputed here from the
-    replay's arrays with a copy of the policy taken before the update."""
+    replay's arrays with a copy of the policy taken before the update. With weight_cap too (issue 41, item 7): the
+    cap shapes the surrogate, not the measurement, which the step-size rule reads."""
     import copy
 
-    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=64, sampling="all", **SMALL).learn(96)
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=64, sampling="all", weight_cap=weight_cap, **SMALL)
+    model.learn(96)
     old_policy = copy.deepcopy(model.policy)
     model.train()
     replay = model.replay_buffer
@@ -605,6 +608,8 @@ def test_total_variation_matches_geppos_form() -> None:
         log_new = model.policy.get_distribution(obs).log_prob(actions)
     expected = 0.5 * th.mean(th.abs(th.exp(log_new - log_mu) - th.exp(log_old - log_mu)))
     assert model.last_update_stats["tv"] == pytest.approx(float(expected), rel=1e-4)
+    if weight_cap is not None:
+        assert model.last_update_stats["weight_max"] <= weight_cap < float(th.exp(log_old - log_mu).max())  # it capped
 
 
 def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch: pytest.MonkeyPatch) -> None:
