@@ -59,7 +59,7 @@ class MatchedPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, PPO):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        self._group_step_size_parameters()
+        self._setup_step_size()
         self._check_log_std_bound()
 
     def _excluded_save_params(self) -> list[str]:

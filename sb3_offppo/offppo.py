@@ -171,7 +171,11 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         With ``lr_adaptation_scope="all"`` it scales SB3's one rate for the policy and the value function.
     :param lr_target: The measure's target (``None``: 0.01 for ``"kl"``, ``clip_range / 2`` for ``"tv"``)
     :param lr_adaptation_factor: The rule's factor (> 1; ``None``: 1.5 for ``"kl"``, 1.03 for ``"tv"``)
-    :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2)
+    :param lr_bounds: ``(low, high)`` bounds of the adapted learning rate (rl_games': 1e-6, 1e-2). The rate is
+        clamped to them where it is used; the multiplier stops where the rate meets them, and a schedule that falls
+        below ``low`` holds the rate there without lifting the multiplier, so a continued ``learn()`` starts from
+        what the rule reached (a model saved by 0.4.0 whose rate sat at ``low`` loads with ``lr_scale`` at most 1,
+        the schedule's own rate: :mod:`sb3_offppo.step_size`)
     :param lr_adaptation_scope: Which parameters the rule's rate applies to: ``"all"`` (SB3's one optimizer rate
         for the policy and the value function, as rl_games and rsl_rl) or ``"policy"`` (GePPO's: the value
         function's parameters get a parameter group of their own that follows the learning-rate schedule
@@ -421,7 +425,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, use_sde=self.use_sde, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
-        self._group_step_size_parameters()
+        self._setup_step_size()
         self._check_log_std_bound()
         self._maybe_recommend_cpu()
         # Schedules for policy/value clipping, as in PPO._setup_model.

@@ -15,8 +15,12 @@ epoch and only shrinks (or grows) the step. Two published rules:
   its clip range, ``eps / 2``.
 
 The algorithm holds a multiplier of the user's learning-rate schedule, ``lr = schedule(progress) * scale``,
-so schedules keep working; the effective rate is kept in ``[min_lr, max_lr]`` (rl_games' bounds 1e-6 and
-1e-2 by default). The multiplier is training state: it is saved with the model and survives ``load``.
+so schedules keep working; the effective rate is clamped to ``[min_lr, max_lr]`` where it is used (rl_games' bounds
+1e-6 and 1e-2 by default). The multiplier moves only as the measure says, and not past the point where the rate meets
+a bound; the bounds never move it themselves. (Until 0.4.0 it was clamped to ``[min_lr, max_lr] / schedule``, so a
+schedule falling below ``min_lr`` lifted it without limit even while every update asked for a smaller step, and the
+next ``learn()`` started at the upper bound: issue 41, item 8.) The multiplier is training state: it is saved with
+the model and survives ``load``.
 
 Which parameters the rule scales (``lr_adaptation_scope``): ``"all"``, SB3's one optimiser for the policy and the
 value function (rl_games' and rsl_rl's choice); or ``"policy"``, GePPO's, whose critic has an optimiser of its own
@@ -38,6 +42,9 @@ STEP_SIZE_SCOPES = ("all", "policy")
 LR_ADAPTED = "lr_adapted"
 DEFAULT_FACTORS = {"kl": 1.5, "tv": 1.03}
 DEFAULT_KL_TARGET = 0.01
+# How the saved lr_scale was moved (saved with the model as _lr_scale_rule): 1, until 0.4.0, clamped to
+# [min_lr, max_lr] / schedule after every update; 2, by the measure only (AdaptiveStepSize.next_scale).
+LR_SCALE_RULE = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,19 +88,22 @@ class AdaptiveStepSize:
     def next_scale(self, scale: float, change: float, target: float, scheduled_lr: float) -> float:
         """The multiplier after an update whose measured policy change was ``change``.
 
-        A non-finite ``change`` keeps the multiplier (the algorithm reports the divergence). The multiplier stops
-        where the effective rate meets a bound, so it cannot wind up beyond what the bounds let it use.
+        Above the band it shrinks by ``factor``, below it grows by ``factor``, but not past the point where the rate
+        ``scheduled_lr * scale`` meets the bound it moves towards, and not at all once the rate is at or beyond that
+        bound (a step there would change nothing but the saved multiplier: no wind-up). The bounds never move it
+        against the measure: a schedule that falls below ``min_lr`` leaves it where it is, the rate held at
+        ``min_lr`` by :meth:`learning_rate`. A non-finite ``change`` keeps the multiplier (the algorithm reports the
+        divergence).
         """
         if not math.isfinite(change):
             return scale
         lower, upper = self.band(target)
         assert self.factor is not None
-        if change > upper:
-            scale /= self.factor
-        elif change < lower:
-            scale *= self.factor
-        if scheduled_lr > 0:
-            scale = min(max(scale, self.min_lr / scheduled_lr), self.max_lr / scheduled_lr)
+        rate = scheduled_lr * scale  # before the clamp of learning_rate
+        if change > upper and rate > self.min_lr:
+            return max(scale / self.factor, self.min_lr / scheduled_lr)
+        if change < lower and rate < self.max_lr:
+            return scale * self.factor if scheduled_lr <= 0 else min(scale * self.factor, self.max_lr / scheduled_lr)
         return scale
 
 
@@ -109,7 +119,7 @@ class AdaptiveStepSizeMixin:
     ``train()`` with the update's measured KL and TV. It overrides SB3's ``_update_learning_rate`` (SB3 2.9.2
     ``BaseAlgorithm._update_learning_rate``; what differs: the schedule's value is multiplied by ``lr_scale``, and a
     parameter group marked ``lr_adapted: False`` keeps the schedule's value). The host's ``_setup_model`` calls
-    :meth:`_group_step_size_parameters` after it builds the policy.
+    :meth:`_setup_step_size` after it builds the policy.
     ``lr_scale`` is a plain attribute, so SB3's ``save`` stores it and ``load`` restores it.
     """
 
@@ -152,6 +162,28 @@ class AdaptiveStepSizeMixin:
             return None
         low, high = self.lr_bounds
         return AdaptiveStepSize(self.lr_adaptation, self.lr_adaptation_factor, float(low), float(high))
+
+    def _setup_step_size(self) -> None:
+        """After the host's ``_setup_model`` has built the policy (SB3's ``load`` runs it after restoring the saved
+        attributes, and before the optimiser's state): bring a saved ``lr_scale`` to the current rule, then group
+        the parameters."""
+        self._upgrade_lr_scale()
+        self._group_step_size_parameters()
+
+    def _upgrade_lr_scale(self) -> None:
+        """A model saved under rule 1 (until 0.4.0; it has no ``_lr_scale_rule``) may hold an ``lr_scale`` that the
+        lower bound lifted without limit once the schedule fell below it; what the measure had brought it to is
+        lost. Where its rate sat at the lower bound, the multiplier is capped at 1: the next ``learn()`` starts at
+        no more than the schedule's rate (a new schedule run, ``reset_num_timesteps=True``), and at the same
+        bound where it continues the schedule. Any other saved multiplier, and every one of a new model, is kept."""
+        rule = self._step_size_rule()
+        if getattr(self, "_lr_scale_rule", 1) < LR_SCALE_RULE and rule is not None and self.lr_scale > 1.0:
+            scheduled = self.lr_schedule(self._current_progress_remaining)
+            if scheduled * self.lr_scale <= rule.min_lr * (1 + 1e-9):
+                self.lr_scale = 1.0
+        # Set here, not in _init_step_size: SB3's load builds the object (running __init__) before it restores the
+        # saved attributes, so only a file that has the key keeps it past this point.
+        self._lr_scale_rule = LR_SCALE_RULE
 
     def _group_step_size_parameters(self) -> None:
         """With ``lr_adaptation_scope="policy"``, after the policy is built (the host's ``_setup_model``): rebuild

@@ -1,5 +1,6 @@
 """lr_adaptation's rules against written-out references, and the matched PPO that shares them (issue 27, item 1)."""
 
+import itertools
 import pathlib
 from typing import Any
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_offppo.offppo as offppo_module
 from benchmarks.matched_ppo import MatchedPPO
@@ -63,6 +65,24 @@ def test_the_multiplier_stops_at_the_bounds_and_ignores_non_finite_measures() ->
     scale = rule.next_scale(scale, 1.0, 0.01, 3e-4)
     assert rule.learning_rate(3e-4, scale) == pytest.approx(5e-4)
     assert rule.next_scale(scale, float("nan"), 0.01, 3e-4) == scale
+
+
+def test_the_multiplier_moves_only_as_the_measure_says_whatever_the_schedule() -> None:
+    """Issue 41, item 8: a schedule that falls below the lower bound pins the rate at the bound without lifting the
+    multiplier (an update above the target never grows it, one below never shrinks it); the rate is clamped where
+    it is used."""
+    rule = AdaptiveStepSize("tv", factor=2.0, min_lr=1e-4, max_lr=1e-2)
+    scale = 0.5
+    for scheduled in (1e-4, 1e-5, 1e-6, 1e-8, 0.0):  # a lin_ schedule on its way to 0
+        assert rule.next_scale(scale, 1.0, 0.01, scheduled) == scale  # above target: the rate already sits at the floor
+        assert rule.learning_rate(scheduled, scale) == 1e-4
+    assert rule.next_scale(scale, 0.0, 0.01, 1e-5) == 1.0  # below target: it grows, one factor per update
+    # Above target with the rate above the floor: it shrinks, at most to where the rate meets the floor.
+    assert rule.next_scale(1.0, 1.0, 0.01, 3e-4) == 0.5
+    assert rule.next_scale(0.5, 1.0, 0.01, 3e-4) == pytest.approx(1e-4 / 3e-4)
+    # Likewise at the ceiling: a rate held there by the bound is not pushed further up, nor pulled down by it.
+    assert rule.next_scale(200.0, 0.0, 0.01, 1e-4) == 200.0
+    assert rule.next_scale(200.0, 1.0, 0.01, 1e-4) == 100.0
 
 
 @pytest.mark.parametrize(
@@ -200,3 +220,75 @@ def test_policy_scope_survives_save_and_load(tmp_path: pathlib.Path) -> None:
 def test_bad_scopes_raise_value_error_naming_the_argument(kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         _offppo(**kwargs)
+
+
+class RecordRates(BaseCallback):
+    """At each rollout start after an update of this learn(): the multiplier, and the rate that update used."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.scales: list[float] = []
+        self.rates: list[float] = []
+
+    def _on_training_start(self) -> None:
+        self.updates_before = self.model._n_updates  # type: ignore[attr-defined]
+
+    def _on_rollout_start(self) -> None:
+        if self.model._n_updates > self.updates_before:  # type: ignore[attr-defined]
+            self.scales.append(self.model.lr_scale)  # type: ignore[attr-defined]
+            self.rates.append(self.model.policy.optimizer.param_groups[0]["lr"])
+
+    def _on_step(self) -> bool:
+        return True
+
+
+# A lin_ schedule whose rate falls below the lower bound in the run's last third, and a target no update meets.
+DECAYING = dict(
+    learning_rate=lambda progress: 3e-4 * progress,
+    lr_adaptation="tv",
+    lr_target=1e-12,
+    lr_adaptation_factor=2.0,
+    lr_bounds=(1e-4, 1e-2),
+)
+
+
+def _decaying(**kwargs: Any) -> OffPolicyPPO:
+    settings = dict(n_steps=32, batch_size=16, n_epochs=1, buffer_size=64, sampling="all", seed=0)
+    return OffPolicyPPO("MlpPolicy", "Pendulum-v1", **{**settings, **DECAYING, **kwargs})
+
+
+def test_lr_scale_does_not_wind_up_against_a_decaying_schedule(tmp_path: pathlib.Path) -> None:
+    """Issue 41, item 8: every update's TV is above the target, so the multiplier may only shrink, while the schedule
+    falls below the lower bound. Saved, loaded and trained on with a new schedule run (``reset_num_timesteps``), the
+    first update uses no more than the schedule's rate; the wound-up multiplier made it 2.7 times that."""
+    model = _decaying()
+    during = RecordRates()
+    model.learn(16 * 32, callback=during)
+    assert all(later <= earlier for earlier, later in itertools.pairwise([1.0, *during.scales, model.lr_scale]))
+    assert during.rates[-1] == pytest.approx(1e-4)  # the rate itself is held at the bound
+    model.save(tmp_path / "model.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "model.zip", env=model.get_env())
+    assert loaded.lr_scale == model.lr_scale
+    after = RecordRates()
+    loaded.learn(4 * 32, callback=after)
+    scheduled = DECAYING["learning_rate"](1 - 1 / 4)  # type: ignore[operator]
+    assert after.rates[0] <= scheduled
+    assert max(after.scales) <= 1.0
+
+
+@pytest.mark.parametrize(("saved_scale", "progress", "expected"), [(5.3, 1 / 16, 1.0), (0.5, 1.0, 0.5), (2.0, 1.0, 2.0)])
+def test_a_model_saved_with_a_lifted_lr_scale_loads_with_at_most_the_schedules_rate(
+    tmp_path: pathlib.Path, saved_scale: float, progress: float, expected: float
+) -> None:
+    """Issue 41, item 8: until the fix the lower bound lifted lr_scale without limit once the schedule fell below it,
+    and the multiplier the rule had reached is lost. A file saved then whose rate sat at the lower bound loads with
+    its multiplier capped at 1 (no more than the schedule's own rate; at the same bound where it continues the
+    schedule); any other saved multiplier loads as saved."""
+    model = _decaying()
+    model.lr_scale, model._current_progress_remaining = saved_scale, progress
+    del model._lr_scale_rule  # what a file saved before the fix lacks
+    model.save(tmp_path / "old.zip")
+    loaded = OffPolicyPPO.load(tmp_path / "old.zip", env=model.get_env())
+    assert loaded.lr_scale == expected
+    loaded.save(tmp_path / "again.zip")  # saved again, the multiplier is the new rule's and loads as it is
+    assert OffPolicyPPO.load(tmp_path / "again.zip").lr_scale == expected
