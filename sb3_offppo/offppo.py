@@ -127,7 +127,17 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     ``log pi_old`` and values with the current networks, corrects the value targets with
     V-trace, and maximises the clipped surrogate of Eq. (12), whose bounds are PPO's scaled by
     ``w = pi_old/mu``. Computed as ``w * PPO-clip(pi/pi_old)`` (identical, and never forms a
-    huge ``pi/mu``); with a replay of one rollout (and ``lr_adaptation=None``) it is PPO.
+    huge ``pi/mu``).
+
+    When it is SB3's PPO (with the same arguments, to float rounding; ``tests/test_ppo_equivalence.py``): with a
+    replay of one rollout (``buffer_size=n_steps * n_envs``, so ``w = 1`` in every update), an update that takes
+    that rollout whole (``sampling`` ``"all"``, ``"stratified"``, or ``"uniform"`` with ``segment_length=n_steps``;
+    not ``"newest_plus_uniform"``), GAE's advantage, and the mechanisms PPO lacks off (``lr_adaptation=None``,
+    ``log_std_change_limit=None``, ``weight_cap`` ``None`` or >= 1, ``rho_bar`` and ``c_bar`` >= 1). GAE's advantage
+    is ``advantage="gae"``, or the default ``advantage="paper"`` at ``gae_lambda=1`` only: on-policy the paper's
+    ``A_t = delta_t + gamma * (v_{t+1} - V(s_{t+1}))`` and GAE(lambda)'s ``delta_t + gamma * lambda * (v_{t+1} -
+    V(s_{t+1}))`` differ unless ``lambda = 1``. The defaults are none of this (a 3-rollout replay, ``"tv"``, and
+    ``n_steps``, ``batch_size``, ``clip_range`` other than PPO's).
 
     Paper: Meng, Zheng, Pan, Yin, "Off-Policy Proximal Policy Optimization", AAAI 2023 (Algorithm 1, Eq. 12)
     Code: this package; SB3's PPO (https://github.com/DLR-RM/stable-baselines3) for the shared parts.
