@@ -14,8 +14,11 @@ Every run writes into ``<results>/<grid>/<env>/<variant>/seed_<k>/``:
   it), host, command line, and a log of every start/resume.
 - ``episodes.csv``: ``timesteps, return, length, wall_s`` of every finished training episode (Monitor).
 - ``evals.csv``: periodic deterministic evaluations on a separate env (``mean_return`` ... ``returns``).
-- ``updates.csv``: per-update diagnostics: ``kl_pi_old_pi_new`` (exact KL between the policy before and
-  after the update), ``ess``, weight quantiles, losses (the SB3 ``train/*`` keys).
+- ``updates.csv.gz``: per-update diagnostics: ``kl_pi_old_pi_new`` (exact KL between the policy before and
+  after the update), ``ess``, weight quantiles, losses (the SB3 ``train/*`` keys); gzip, float32 values in their
+  shortest digits (a run begun before issue 41 keeps its plain ``updates.csv``; :mod:`benchmarks.storage`).
+- ``final_model.zip`` (and ``final_vecnormalize.pkl``): kept out of git outside the grids that
+  ``benchmarks/results/.gitignore`` names.
 - ``checkpoint/``: model, replay buffer, VecNormalize statistics, RNG state and ``state.json``.
 - ``done.json``: written last; a run is finished if and only if this file exists.
 

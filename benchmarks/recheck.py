@@ -11,6 +11,10 @@ gives the same returns bit for bit on a machine like the one that trained it, an
 "Reproducible on one machine, not across machines"). Each run's ``meta.json`` names the CPU it ran on, where
 the runner recorded it.
 
+A folder rechecks the finished runs below it that have their final model. Git keeps those of the runs committed
+before issue 41 and of the grids ``benchmarks/results/.gitignore`` names (main, narrowing, narrowing_cause); a
+newer run elsewhere has its model only on the machine that trained it.
+
 Prints one line per run and exits with 0 if every run re-evaluates to its recorded returns, 1 otherwise.
 """
 
@@ -108,7 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     runs = [run for p in args.paths for run in finished_runs(Path(p))]
     if not runs:
-        raise ValueError(f"paths hold no finished run with a final model: {args.paths}")
+        raise ValueError(
+            f"paths hold no finished run with a final model: {args.paths} (git keeps new runs' final models only for "
+            "the grids benchmarks/results/.gitignore names)"
+        )
     all_match = True
     for run in runs:
         result = recheck_run(run)

@@ -11,7 +11,7 @@ import pandas as pd
 import yaml
 
 from benchmarks.grid_spec import parse_seeds, run_dir_of
-from benchmarks.storage import read_json, run_status
+from benchmarks.storage import csv_path, read_json, run_status
 
 
 @dataclasses.dataclass
@@ -54,7 +54,7 @@ def diverged_at(run: Run) -> int | None:
 def _read_csv(path: Path) -> pd.DataFrame:
     if not path.exists() or path.stat().st_size == 0:
         return pd.DataFrame({"timesteps": pd.Series(dtype=float)})
-    return pd.read_csv(path)
+    return pd.read_csv(path)  # a .gz decompressed by its name
 
 
 def load_runs(results_root: Path) -> list[Run]:
@@ -75,9 +75,9 @@ def load_runs(results_root: Path) -> list[Run]:
                 status=status,
                 timesteps=steps,
                 done=read_json(run_dir / "done.json") if status in ("done", "corrupted") else None,
-                evals=_read_csv(run_dir / "evals.csv"),
-                episodes=_read_csv(run_dir / "episodes.csv"),
-                updates=_read_csv(run_dir / "updates.csv"),
+                evals=_read_csv(csv_path(run_dir, "evals")),
+                episodes=_read_csv(csv_path(run_dir, "episodes")),
+                updates=_read_csv(csv_path(run_dir, "updates")),  # updates.csv.gz, or a plain one from before
                 meta=read_json(run_dir / "meta.json") if (run_dir / "meta.json").exists() else {},
             )
         )

@@ -3,14 +3,21 @@
 All files are written to a temporary ``<name>.<random>.tmp`` and moved into place with ``os.replace``; the
 checkpoint folder is built as ``checkpoint.tmp/`` and swapped in whole, ``state.json`` last. ``done.json`` is
 written last and records the SHA-256 of the result files, so a later change of one is detected.
+
+The per-update CSV is ``updates.csv.gz`` since issue 41 (item 5): gzip without a timestamp (the same rows give the
+same bytes), and float32 numbers in the shortest digits that read back as the same float32. A run begun before
+keeps writing the plain ``updates.csv`` it began with; every reader takes either (:func:`csv_path`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import gzip
 import hashlib
+import io
 import json
+import math
 import os
 import shutil
 import socket
@@ -35,7 +42,7 @@ os.umask(_UMASK)
 
 
 @contextlib.contextmanager
-def _atomic_open(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
+def _atomic_open(path: Path, newline: str | None = None, binary: bool = False) -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on a clean exit, sync it and move it onto ``path``.
 
     Readers see either the old file or the whole new one. The temporary name is unique per writer
@@ -46,7 +53,7 @@ def _atomic_open(path: Path, newline: str | None = None) -> Iterator[IO[str]]:
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     tmp = Path(tmp_name)
     try:
-        with open(fd, "w", newline=newline, encoding="utf-8") as f:
+        with open(fd, "wb") if binary else open(fd, "w", newline=newline, encoding="utf-8") as f:
             os.fchmod(f.fileno(), 0o666 & ~_UMASK)  # mkstemp makes 0600; give the mode open() would give
             yield f
             f.flush()
@@ -63,6 +70,12 @@ def atomic_write_text(path: Path, text: str) -> None:
         f.write(text)
 
 
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that readers see either the old file or the whole new one."""
+    with _atomic_open(path, binary=True) as f:
+        f.write(data)
+
+
 def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n")
 
@@ -77,23 +90,63 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+#: the run CSVs written compressed (``<name>.csv.gz``) by runs begun since issue 41; the others stay plain
+COMPRESSED_CSVS = frozenset({"updates"})
+
+
+def csv_path(run_dir: Path, name: str) -> Path:
+    """The file of a run's CSV ``name`` (``episodes``, ``evals``, ``updates``): ``<name>.csv`` if the run has one
+    (every CSV of a run begun before issue 41; ``episodes`` and ``evals`` always), else ``<name>.csv.gz`` for the
+    compressed ones. The runner writes to the same file, so a run keeps one form from its first to its last row."""
+    plain = run_dir / f"{name}.csv"
+    return run_dir / f"{name}.csv.gz" if name in COMPRESSED_CSVS and not plain.exists() else plain
+
+
+def float32_digits(value: Any) -> Any:
+    """A CSV cell for ``value``: a float that is exactly a float32 (torch's losses and statistics) as the shortest
+    digits that read back as the same float32 (``csv`` writes a float's 17-digit ``repr``), anything else as it is.
+    Lossless for the float32; read back, the float64 is the one of those digits."""
+    if isinstance(value, float) and math.isfinite(value):
+        single = np.float32(value)
+        if float(single) == value:
+            return str(single)
+    return value
+
+
 def write_csv_atomic(path: Path, rows: Sequence[dict[str, Any]], first_columns: Sequence[str] = ("timesteps",)) -> None:
-    """Rewrite a whole CSV atomically; columns are the union of the rows' keys, ``first_columns`` first."""
+    """Rewrite a whole CSV atomically; columns are the union of the rows' keys, ``first_columns`` first. A path
+    ending in ``.gz`` is written compressed (no timestamp: the same rows give the same bytes) with
+    :func:`float32_digits`."""
     columns = [c for c in first_columns if any(c in r for r in rows)] or list(first_columns)
     for row in rows:
         columns.extend(k for k in row if k not in columns)
+    if path.suffix == ".gz":
+        text = io.StringIO(newline="")
+        writer = csv.DictWriter(text, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows({k: float32_digits(v) for k, v in row.items()} for row in rows)
+        atomic_write_bytes(path, gzip.compress(text.getvalue().encode("utf-8"), mtime=0))
+        return
     with _atomic_open(path, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
 
 
+def _open_csv(path: Path) -> IO[str]:
+    """A CSV file opened for reading, plain or ``.gz``."""
+    if path.suffix == ".gz":
+        return gzip.open(path, "rt", newline="", encoding="utf-8")
+    return open(path, newline="", encoding="utf-8")
+
+
 def read_csv_rows(path: Path) -> list[dict[str, Any]]:
-    """Read a CSV written by :func:`write_csv_atomic`; numbers come back as int/float, empty cells are dropped."""
+    """Read a CSV written by :func:`write_csv_atomic` (plain or ``.gz``); numbers come back as int/float, empty
+    cells are dropped."""
     if not path.exists():
         return []
     rows: list[dict[str, Any]] = []
-    with open(path, newline="", encoding="utf-8") as f:
+    with _open_csv(path) as f:
         for raw in csv.DictReader(f):
             rows.append({k: _parse_cell(v) for k, v in raw.items() if v not in ("", None)})
     return rows
@@ -137,7 +190,11 @@ def find_checkpoint(run_dir: Path) -> Path | None:
 # Finished runs and their status
 
 #: the files of a finished run whose SHA-256 ``done.json`` records, so that a later change is detected
-RESULT_FILES = ("episodes.csv", "evals.csv", "updates.csv", "final_model.zip")
+RESULT_FILES = ("episodes.csv", "evals.csv", "updates.csv", "updates.csv.gz", "final_model.zip")
+
+#: result files a finished run may lack without a change: git keeps the final models of new runs out
+#: (``benchmarks/results/.gitignore``), so a clone has none of them; one that is there must match its digest
+MAY_BE_ABSENT = frozenset({"final_model.zip"})
 
 
 def file_digests(run_dir: Path) -> dict[str, str]:
@@ -154,20 +211,25 @@ _COUNTED_FILES = {"episodes.csv": "n_episodes", "evals.csv": "n_evals", "updates
 def _count_rows(path: Path) -> int | None:
     if not path.exists():
         return None
-    with path.open(newline="", encoding="utf-8") as f:
+    with _open_csv(path) as f:
         return sum(1 for _ in csv.DictReader(f))
 
 
 def changed_result_files(run_dir: Path, done: dict[str, Any] | None = None) -> list[str]:
     """Result files of a finished run that differ from (or are missing against) the digests in its ``done.json``
-    (``done``: its content, if already read). Runs finished before digests were recorded are checked by the
-    weaker test their ``done.json`` allows: each CSV still has the number of rows it had at the end, which
-    catches the failure seen here (a partial snapshot restored over a finished run)."""
+    (``done``: its content, if already read); a missing file of :data:`MAY_BE_ABSENT` is no change. Runs finished
+    before digests were recorded are checked by the weaker test their ``done.json`` allows: each CSV still has
+    the number of rows it had at the end, which catches the failure seen here (a partial snapshot restored over a
+    finished run)."""
     done = done if done is not None else read_json(run_dir / "done.json")
     if "sha256" not in done:
         return sorted(name for name, key in _COUNTED_FILES.items() if key in done and _count_rows(run_dir / name) != done[key])
     now = file_digests(run_dir)
-    return sorted(name for name, digest in done["sha256"].items() if now.get(name) != digest)
+    return sorted(
+        name
+        for name, digest in done["sha256"].items()
+        if now.get(name) != digest and not (name in MAY_BE_ABSENT and name not in now)
+    )
 
 
 def finished_status(spec: RunSpec, results_root: Path) -> str:

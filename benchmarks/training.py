@@ -22,6 +22,7 @@ from benchmarks.grid_spec import RunSpec
 from benchmarks.provenance import collect_versions, command_line, utc_now
 from benchmarks.storage import (
     atomic_write_json,
+    csv_path,
     file_digests,
     find_checkpoint,
     finished_status,
@@ -86,23 +87,26 @@ class Clock:
 
 
 class RunRecorder:
-    """Rows of the three CSV files, kept in memory and rewritten atomically."""
+    """Rows of the three CSV files, kept in memory and rewritten atomically, each to the file
+    :func:`~benchmarks.storage.csv_path` names when the attempt starts: a run begun before the per-update CSV was
+    compressed resumes into its plain ``updates.csv``, a new one writes ``updates.csv.gz``."""
 
     FILES = ("episodes", "evals", "updates")
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = run_dir
+        self.paths = {name: csv_path(run_dir, name) for name in self.FILES}
         self.rows: dict[str, list[dict[str, Any]]] = {name: [] for name in self.FILES}
 
     def load(self, upto_timesteps: int) -> None:
         """Rows of a previous attempt up to the checkpoint; later rows belong to the lost part of the run."""
         for name in self.FILES:
-            rows = read_csv_rows(self.run_dir / f"{name}.csv")
+            rows = read_csv_rows(self.paths[name])
             self.rows[name] = [r for r in rows if int(r["timesteps"]) <= upto_timesteps]
 
     def write(self) -> None:
         for name in self.FILES:
-            write_csv_atomic(self.run_dir / f"{name}.csv", self.rows[name])
+            write_csv_atomic(self.paths[name], self.rows[name])
 
 
 def _make_callback_class() -> type[Any]:

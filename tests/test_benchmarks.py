@@ -200,7 +200,8 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     for seed in (0, 1):
         run_dir = results / "tiny" / "CartPole-v1" / "ppo" / f"seed_{seed}"
         names = {p.name for p in run_dir.iterdir()}
-        assert {"spec.json", "meta.json", "episodes.csv", "evals.csv", "updates.csv", "done.json", "final_model.zip"} <= names
+        layout = {"spec.json", "meta.json", "episodes.csv", "evals.csv", "updates.csv.gz", "done.json", "final_model.zip"}
+        assert layout <= names and "updates.csv" not in names
         assert not any(n.endswith(".tmp") or n.startswith("checkpoint") or n == "lock" for n in names)
         done = json.loads((run_dir / "done.json").read_text())
         assert done["num_timesteps"] == 1536  # 6 rollouts of 256 cover the 1500-step budget
@@ -208,7 +209,7 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
         evals = storage.read_csv_rows(run_dir / "evals.csv")
         assert [e["timesteps"] for e in evals] == [0, 512, 1024, 1536]
         assert all(e["n_episodes"] == 2 and len(str(e["returns"]).split(";")) == 2 for e in evals)
-        updates = storage.read_csv_rows(run_dir / "updates.csv")
+        updates = storage.read_csv_rows(run_dir / "updates.csv.gz")
         assert [u["timesteps"] for u in updates] == [256 * k for k in range(1, 7)]
         assert all(u["kl_pi_old_pi_new"] > 0 and "value_loss" in u and "approx_kl" in u for u in updates)
         episodes = storage.read_csv_rows(run_dir / "episodes.csv")
@@ -227,7 +228,7 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     ]
     assert seeds_returns[0] != seeds_returns[1]
     sac_dir = results / "tiny" / "Pendulum-v1" / "sac" / "seed_0"
-    sac_updates = storage.read_csv_rows(sac_dir / "updates.csv")
+    sac_updates = storage.read_csv_rows(sac_dir / "updates.csv.gz")
     assert sac_updates and all(b["timesteps"] - a["timesteps"] >= 50 for a, b in itertools.pairwise(sac_updates))
     assert "critic_loss" in sac_updates[0]
     assert (results / "tiny" / "grid.yml").exists()
@@ -240,7 +241,7 @@ def test_runner_writes_the_layout_and_skips_finished_runs(tmp_path: Path) -> Non
     # A finished run whose results change afterwards (here: evals.csv cut back, as a checkout of an older
     # commit would) is reported as corrupted, not skipped silently nor counted in the report.
     run_dir = results / "tiny" / "CartPole-v1" / "ppo" / "seed_1"
-    assert set(json.loads((run_dir / "done.json").read_text())["sha256"]) == set(storage.RESULT_FILES)
+    assert set(json.loads((run_dir / "done.json").read_text())["sha256"]) == set(storage.RESULT_FILES) - {"updates.csv"}
     evals_file = run_dir / "evals.csv"
     evals_file.write_text("\n".join(evals_file.read_text().splitlines()[:2]) + "\n")
     assert storage.run_status(run_dir) == ("corrupted", 1536)
@@ -338,6 +339,94 @@ def test_run_finished_before_digests_is_checked_by_its_row_counts(tmp_path: Path
     assert storage.run_status(run_dir) == ("corrupted", 300)
 
 
+# --------------------------------------------------------------------------------------------------------------
+# The repository's weight (issue 41, item 5): updates.csv.gz, final models out of git
+
+
+def test_updates_csv_gz_keeps_every_float32_and_gives_the_same_bytes_for_the_same_rows(tmp_path: Path) -> None:
+    """float32 numbers (torch's) in their shortest digits, other floats and ints as they were; gzip without a
+    timestamp, so the same rows give the same file (and digest), also rewritten from what it reads (a resume)."""
+    rng = np.random.default_rng(0)
+    rows = [
+        {
+            "timesteps": 512 * i,
+            "wall_s": round(1.2345 * i, 3),
+            "kl": float(np.float32(x)),
+            "lr": 3e-4 * 0.99**i,
+            "n_updates": 10 * i,
+        }
+        for i, x in enumerate(rng.lognormal(-5.0, 2.0, size=200), start=1)
+    ]
+    gz, plain = tmp_path / "updates.csv.gz", tmp_path / "updates.csv"
+    storage.write_csv_atomic(gz, rows)
+    storage.write_csv_atomic(plain, rows)
+    first = gz.read_bytes()
+    back = storage.read_csv_rows(gz)
+    assert [list(r) for r in back] == [list(r) for r in rows]
+    for got, row in zip(back, rows, strict=True):
+        assert got["timesteps"] == row["timesteps"] and got["n_updates"] == row["n_updates"]
+        assert got["wall_s"] == row["wall_s"] and got["lr"] == row["lr"]  # not float32 numbers: exact
+        assert np.float32(got["kl"]) == np.float32(row["kl"])  # a float32: the same float32
+    storage.write_csv_atomic(gz, back)
+    assert gz.read_bytes() == first
+    assert storage.read_csv_rows(plain) == rows  # the plain form as before
+    assert len(first) < plain.stat().st_size / 2
+    np.testing.assert_allclose(pd.read_csv(gz).to_numpy(), pd.read_csv(plain).to_numpy(), rtol=1e-7)
+
+
+def test_a_run_begun_with_a_plain_updates_csv_goes_on_writing_it(tmp_path: Path) -> None:
+    """A run begun before issue 41 (a plain updates.csv, which the runs of older checkouts write) resumes into the
+    same file, in the same form, and no updates.csv.gz appears beside it; a new run writes updates.csv.gz."""
+    old, new = tmp_path / "old", tmp_path / "new"
+    old.mkdir()
+    new.mkdir()
+    rows = [{"timesteps": 256 * i, "kl_pi_old_pi_new": float(np.float32(0.01 / i))} for i in range(1, 5)]
+    storage.write_csv_atomic(old / "updates.csv", rows)
+    text = (old / "updates.csv").read_bytes()
+    recorder = training.RunRecorder(old)
+    recorder.load(upto_timesteps=512)  # the rows up to the checkpoint
+    assert recorder.rows["updates"] == rows[:2]
+    recorder.rows["updates"] += rows[2:]
+    recorder.write()
+    assert (old / "updates.csv").read_bytes() == text and not (old / "updates.csv.gz").exists()
+    recorder = training.RunRecorder(new)
+    recorder.rows["updates"] = rows
+    recorder.write()
+    assert sorted(p.name for p in new.iterdir()) == ["episodes.csv", "evals.csv", "updates.csv.gz"]
+    assert training.RunRecorder(new).paths["updates"] == new / "updates.csv.gz"
+
+
+def test_the_report_reads_both_forms_of_the_per_update_csv(tmp_path: Path) -> None:
+    for seed in (0, 1):
+        fake_run(tmp_path, "g", "Hopper-v4", "offppo", seed, curve=[0.0, 1.0, 2.0, 3.0], step=100, done=True)
+    compressed = tmp_path / "g" / "Hopper-v4" / "offppo" / "seed_1"
+    storage.write_csv_atomic(compressed / "updates.csv.gz", storage.read_csv_rows(compressed / "updates.csv"))
+    (compressed / "updates.csv").unlink()
+    plain_run, gz_run = sorted(run_data.load_runs(tmp_path), key=lambda run: run.spec["seed"])
+    assert len(gz_run.updates) == 3 and gz_run.status == plain_run.status == "done"
+    pd.testing.assert_frame_equal(gz_run.updates, plain_run.updates)
+
+
+def test_a_finished_run_without_its_final_model_is_done_and_one_with_another_model_is_not(tmp_path: Path) -> None:
+    """A clone lacks the final models that git keeps out (benchmarks/results/.gitignore): such a run is done, not
+    corrupted. A model that is there must still match its digest, and a missing CSV is still a change."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    storage.write_csv_atomic(run_dir / "evals.csv", [{"timesteps": 0, "mean_return": 1.0}])
+    storage.write_csv_atomic(run_dir / "updates.csv.gz", [{"timesteps": 0, "kl_pi_old_pi_new": 0.5}])
+    (run_dir / "final_model.zip").write_bytes(b"model")
+    storage.atomic_write_json(run_dir / "done.json", {"num_timesteps": 10, "sha256": storage.file_digests(run_dir)})
+    assert set(storage.read_json(run_dir / "done.json")["sha256"]) == {"evals.csv", "updates.csv.gz", "final_model.zip"}
+    (run_dir / "final_model.zip").unlink()
+    assert storage.changed_result_files(run_dir) == []
+    assert storage.run_status(run_dir) == ("done", 10)
+    (run_dir / "final_model.zip").write_bytes(b"another model")
+    assert storage.changed_result_files(run_dir) == ["final_model.zip"]
+    (run_dir / "final_model.zip").unlink()
+    (run_dir / "updates.csv.gz").unlink()
+    assert storage.changed_result_files(run_dir) == ["updates.csv.gz"]
+
+
 def test_diverged_run_is_recorded_as_finished_and_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A run that diverges is a result: finished (not retried forever, not dropped from the statistics),
     marked in done.json and in the report. The divergence is OffPolicyPPO's own check, made to fire
@@ -420,7 +509,7 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     assert (run_dir / "checkpoint" / "replay_buffer.pkl").exists() == (algo != "ppo")
     assert (run_dir / "checkpoint" / "vecnormalize.pkl").exists() == (algo == "offppo")
     assert storage.run_status(run_dir) == ("partial", ckpt)
-    before = {name: storage.read_csv_rows(run_dir / f"{name}.csv") for name in ("episodes", "evals", "updates")}
+    before = {name: storage.read_csv_rows(storage.csv_path(run_dir, name)) for name in ("episodes", "evals", "updates")}
     listed = subprocess.run(
         [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), "--list"],
         cwd=REPO,
@@ -441,14 +530,14 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
     if algo != "ppo":
         assert second["replay_buffer_size"] > 0  # the replay came back, not an empty buffer
     for name, rows in before.items():
-        after = storage.read_csv_rows(run_dir / f"{name}.csv")
+        after = storage.read_csv_rows(storage.csv_path(run_dir, name))
         kept = [r for r in rows if r["timesteps"] <= ckpt]
         assert after[: len(kept)] == kept  # rows up to the checkpoint survive unchanged
         times = [r["timesteps"] for r in after]
         assert times == sorted(times)
         assert any(t > ckpt for t in times)
     if algo == "ppo":
-        assert storage.read_csv_rows(run_dir / "updates.csv")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
+        assert storage.read_csv_rows(run_dir / "updates.csv.gz")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
 
 
 def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(

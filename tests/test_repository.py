@@ -1,5 +1,6 @@
 """The checkout itself: what a new user's first steps leave in it stays out of ``git status`` (and of a ``git add -A``)."""
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -17,3 +18,31 @@ def test_a_virtual_environment_in_the_checkout_is_ignored(path: str) -> None:
     # --no-index: the rules alone decide, whether or not such a folder exists (a trailing "/" names a folder).
     result = subprocess.run(["git", "check-ignore", "--no-index", "-q", path], cwd=REPO, capture_output=True)
     assert result.returncode == 0, f"{path} is not ignored by .gitignore"
+
+
+def _ignored(path: str) -> bool:
+    return subprocess.run(["git", "check-ignore", "--no-index", "-q", path], cwd=REPO, capture_output=True).returncode == 0
+
+
+def test_new_final_models_stay_out_of_git_except_where_a_documented_command_loads_them() -> None:
+    """Final models are two thirds of what a run adds to ``.git`` (issue 41, item 5). A new run's stays out, except
+    in the grids that a ``python -m benchmarks.recheck benchmarks/results/<grid>`` of the docs or notes loads; the
+    models committed before stay tracked."""
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    docs = [REPO / "README.md", REPO / "benchmarks" / "README.md", *REPO.glob("docs/*.md")]
+    docs += REPO.glob("benchmarks/results/*/notes.md")
+    text = "\n".join(path.read_text(encoding="utf-8") for path in docs)
+    loaded = set(re.findall(r"python -m benchmarks\.recheck benchmarks/results/([\w-]+)", text))
+    assert {"main", "narrowing", "narrowing_cause"} <= loaded
+    for grid in loaded:
+        assert not _ignored(f"benchmarks/results/{grid}/Hopper-v4/new_variant/seed_9/final_model.zip"), grid
+    for grid in ("zoo_screen", "reuse_confirm", "a_new_grid"):
+        assert _ignored(f"benchmarks/results/{grid}/Hopper-v4/new_variant/seed_9/final_model.zip"), grid
+    # What the report and the runner read stays in git, and tracked models stay tracked.
+    for name in ("updates.csv.gz", "episodes.csv", "evals.csv", "done.json", "final_vecnormalize.pkl"):
+        assert not _ignored(f"benchmarks/results/a_new_grid/Hopper-v4/v/seed_0/{name}"), name
+    tracked = subprocess.run(
+        ["git", "ls-files", "benchmarks/results/reuse_confirm"], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert any(path.endswith("/final_model.zip") for path in tracked)
