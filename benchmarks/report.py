@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import efficiency
+from benchmarks import efficiency, time_views
 from benchmarks.figures import plot_panels
 from benchmarks.grid_spec import DEFAULT_RESULTS
 from benchmarks.run_data import (
@@ -187,6 +187,7 @@ class ReportBuilder:
             "",
         ]
         parts += self.table1_section()
+        parts += time_views.section(self.finished, set(self.grids), self.fig_dir, self.out.parent, self.reps)
         for grid in self.grids:
             parts += self.grid_section(grid)
         return "\n".join(parts) + "\n"
