@@ -473,3 +473,95 @@ class BehaviourReplayBuffer:
                 f"loaded replay holds {other.capacity} steps per env, the model was configured for {self.capacity}; "
                 "keeping the loaded capacity"
             )
+
+
+class NewestRollout:
+    """The replay's newest rollout in the fields of SB3's ``RolloutBuffer``, for code written for PPO: what
+    ``OffPolicyPPO.rollout_buffer`` returns (callbacks that read ``model.rollout_buffer`` in ``_on_rollout_end``).
+
+    Read-only copies of the rows that rollout collected, ``[pos, n_envs, ...]`` as a ``RolloutBuffer``'s first
+    ``pos`` rows (all ``buffer_size = n_steps`` of them once it is complete): ``observations``, ``actions`` (sampled,
+    before the clip to the action bounds, as PPO stores them), ``rewards``, ``log_probs`` (``log mu``, PPO's
+    ``log_probs``) and ``episode_starts``; ``size()``, ``pos``, ``full``, ``buffer_size``, ``n_envs`` and the spaces.
+    Where PPO's differ: under VecNormalize the observations and rewards are the original ones (the replay keeps
+    those; PPO's are normalised), and a truncated step's reward is the env's (PPO adds ``gamma * V(terminal_obs)``).
+    ``values``, ``returns``, ``advantages`` and ``get()`` do not exist: OffPolicyPPO computes values, V-trace targets
+    and advantages at each update, for the data it draws from the whole replay; reading them raises
+    ``AttributeError`` saying so, as does any other ``RolloutBuffer`` attribute.
+
+    :param replay: the replay memory.
+    :param rollout_id: the newest rollout's index.
+    :param n_steps: steps per env of a rollout (``buffer_size``).
+    :param first_episode_starts: ``[n_envs]`` whether the rollout's first observations start an episode (PPO's
+        ``_last_episode_starts`` when the rollout began); ``None``: read from the replay's row before it, or all
+        ``True`` where the replay holds none.
+    """
+
+    FIELDS = ("observations", "actions", "rewards", "log_probs", "episode_starts")
+    _COMPUTED_AT_UPDATE = frozenset({"values", "returns", "advantages", "get", "compute_returns_and_advantage"})
+
+    def __init__(
+        self, replay: BehaviourReplayBuffer, rollout_id: int, n_steps: int, first_episode_starts: np.ndarray | None
+    ) -> None:
+        self._replay = replay
+        self._first_episode_starts = first_episode_starts
+        self.buffer_size = n_steps
+        self.n_envs = replay.n_envs
+        self.observation_space, self.action_space = replay.observation_space, replay.action_space
+        self.obs_shape = get_obs_shape(replay.observation_space)
+        self.action_dim = replay.action_dim
+        self.device = replay.device
+        self.pos = replay.newest_rollout_steps(rollout_id)
+        self.full = self.pos == n_steps
+        size = replay.size()
+        self._rows = (replay._oldest_row() + np.arange(size - self.pos, size)) % replay.capacity  # [pos] oldest first
+        self._previous_row = (self._rows[0] - 1) % replay.capacity if 0 < self.pos < size else None
+
+    def size(self) -> int:
+        """Rows per env collected so far (SB3's ``BaseBuffer.size``)."""
+        return self.pos
+
+    @property
+    def observations(self) -> Observation:
+        return self._replay._take(self._replay.observations, self._rows)
+
+    @property
+    def actions(self) -> np.ndarray:
+        return self._replay.actions[self._rows]
+
+    @property
+    def rewards(self) -> np.ndarray:
+        return self._replay.rewards[self._rows]
+
+    @property
+    def log_probs(self) -> np.ndarray:
+        self._replay.flush_log_probs()  # rows whose log mu is computed for the whole rollout at once
+        return self._replay.behaviour_log_probs[self._rows]
+
+    @property
+    def episode_starts(self) -> np.ndarray:
+        """``[pos, n_envs]`` float 0/1: whether row ``t``'s observation starts an episode (the step before ended one)."""
+        replay = self._replay
+        done = replay.terminated[self._rows] | replay.truncated[self._rows]
+        starts = np.ones((self.pos, self.n_envs), dtype=np.float32)
+        starts[1:] = done[:-1]
+        if self.pos and self._first_episode_starts is not None:
+            starts[0] = self._first_episode_starts
+        elif self._previous_row is not None:
+            starts[0] = replay.terminated[self._previous_row] | replay.truncated[self._previous_row]
+        return starts
+
+    def __getattr__(self, name: str) -> Any:
+        # Only for names the object lacks (Python looks here last); private and dunder names fail plainly.
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if name in self._COMPUTED_AT_UPDATE:
+            raise AttributeError(
+                f"OffPolicyPPO's rollout_buffer has no {name!r}: values, V-trace targets and advantages are computed "
+                "at each update, for the data it draws from the whole replay (model.replay_buffer), with the networks "
+                "of that moment; the update's statistics are in model.last_update_stats"
+            )
+        raise AttributeError(
+            f"OffPolicyPPO's rollout_buffer has no {name!r}: it is a read-only view of the newest rollout in the replay "
+            f"(model.replay_buffer), with {', '.join(self.FIELDS)}, size(), pos, full, buffer_size and n_envs"
+        )

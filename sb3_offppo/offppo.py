@@ -18,7 +18,7 @@ from stable_baselines3.common.utils import FloatSchedule, explained_variance, ob
 from stable_baselines3.common.vec_env import VecEnv
 from torch.nn import functional as F
 
-from sb3_offppo.buffers import BehaviourReplayBuffer, Observation, ReplaySegments
+from sb3_offppo.buffers import BehaviourReplayBuffer, NewestRollout, Observation, ReplaySegments
 from sb3_offppo.fast_policy import FusedAdamStep, Minibatch, MinibatchLosses, MlpPolicyKernels, with_fused_adam
 from sb3_offppo.fast_policy import clip_grad_norm_ as fast_clip_grad_norm_
 from sb3_offppo.flat_adam import FlatAdam
@@ -336,6 +336,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self._n_rollouts = 0
         # The id of the rollout being collected, until its collection returns (collect_rollouts); None otherwise.
         self._stopped_rollout: int | None = None
+        # Whether the newest rollout's first observations start an episode (rollout_buffer.episode_starts).
+        self._rollout_episode_starts: np.ndarray | None = None
         # Diagnostics of the last update (also logged as train/<key>).
         self.last_update_stats: dict[str, float] = {}
         self._validate_arguments()
@@ -449,6 +451,16 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         return BehaviourReplayBuffer(
             capacity, self.observation_space, self.action_space, device=self.device, n_envs=self.n_envs
         )
+
+    # OnPolicyAlgorithm declares a writeable RolloutBuffer attribute; here it is a read-only view of another type.
+    @property
+    def rollout_buffer(self) -> NewestRollout:  # type: ignore[override]
+        """The newest rollout in the fields of SB3's ``RolloutBuffer`` (observations, actions, rewards, log_probs,
+        episode_starts), for code written for PPO, such as a callback that reads ``model.rollout_buffer`` in
+        ``_on_rollout_end``: a read-only view of the replay (:class:`~sb3_offppo.buffers.NewestRollout`, which says
+        where it differs from PPO's). It has no values, returns or advantages (computed at each update, over the
+        replay: reading them raises ``AttributeError`` saying so). The replay itself is ``replay_buffer``."""
+        return NewestRollout(self.replay_buffer, self._n_rollouts - 1, self.n_steps, self._rollout_episode_starts)
 
     def _replay_rollouts(self) -> int:
         """Whole rollouts the replay holds (a loaded replay may differ from the configured ``buffer_size``)."""
@@ -601,6 +613,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # checkpoints there): a model saved then resumes with this rollout's id, not the next one.
         if rollout_id == self._n_rollouts:
             self._n_rollouts += 1
+            self._rollout_episode_starts = np.array(self._last_episode_starts, dtype=bool)
         # Until the rollout has all its steps: a stop or an exception below leaves it marked.
         self._stopped_rollout = rollout_id
 
@@ -1155,7 +1168,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> SelfOffPolicyPPO:
         # SB3 2.9.2 OnPolicyAlgorithm.learn; the only difference is that the replay memory is
-        # passed to collect_rollouts (there is no RolloutBuffer).
+        # passed to collect_rollouts (there is no RolloutBuffer: rollout_buffer is a view of the replay).
         iteration = 0
 
         total_timesteps, callback = self._setup_learn(

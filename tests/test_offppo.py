@@ -767,3 +767,61 @@ def test_stratified_uses_every_transition_once_across_a_stopped_rollout(n_envs: 
         assert len(lived) >= 6 * n_steps
         counts = [uses.get(value, 0) for value in lived]
         assert counts == [1] * len(lived), [(value, count) for value, count in zip(lived, counts, strict=True) if count != 1]
+
+
+class ReadsRolloutBuffer(BaseCallback):
+    """A callback written for SB3's PPO: at each rollout's end it reads ``model.rollout_buffer``."""
+
+    FIELDS = ("observations", "actions", "rewards", "log_probs", "episode_starts")
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[dict] = []
+
+    def _on_rollout_end(self) -> None:
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
+        seen = {name: np.array(getattr(buffer, name), copy=True) for name in self.FIELDS}
+        seen.update(size=buffer.size(), buffer_size=buffer.buffer_size, n_envs=buffer.n_envs, full=buffer.full)
+        self.seen.append(seen)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize(("env_id", "n_envs"), [("CartPole-v1", 1), ("Pendulum-v1", 1), ("CartPole-v1", 2)])
+def test_rollout_buffer_holds_the_rollout_as_ppos_does(env_id: str, n_envs: int) -> None:
+    """Issue 41, item 11: model.rollout_buffer, read in _on_rollout_end, holds the rollout just collected in the
+    fields of SB3's RolloutBuffer, with PPO's values: on the same trajectory (a one-rollout replay with PPO's settings
+    collects what PPO collects, tests/test_ppo_equivalence.py; with several envs only until the first update) they
+    equal PPO's buffer's, episode starts included."""
+    from stable_baselines3 import PPO
+
+    settings = dict(n_steps=64, batch_size=16, n_epochs=2, clip_range=0.2, seed=3)
+    ppo_reader, offppo_reader = ReadsRolloutBuffer(), ReadsRolloutBuffer()
+    total = 3 * 64 * n_envs
+    PPO("MlpPolicy", make_vec_env(env_id, n_envs=n_envs, seed=1), **settings).learn(total, callback=ppo_reader)
+    off = dict(buffer_size=64 * n_envs, advantage="gae", lr_adaptation=None, **settings)
+    OffPolicyPPO("MlpPolicy", make_vec_env(env_id, n_envs=n_envs, seed=1), **off).learn(total, callback=offppo_reader)
+    assert len(offppo_reader.seen) == len(ppo_reader.seen) == 3
+    if env_id == "CartPole-v1":
+        assert any(seen["episode_starts"][1:].any() for seen in ppo_reader.seen)  # episodes ended inside a rollout
+    same_trajectory = 3 if n_envs == 1 else 1
+    for expected, got in zip(ppo_reader.seen[:same_trajectory], offppo_reader.seen, strict=False):
+        assert (got["size"], got["buffer_size"], got["n_envs"], got["full"]) == (64, 64, n_envs, True)
+        for name in ReadsRolloutBuffer.FIELDS:
+            assert got[name].shape == expected[name].shape, name
+            np.testing.assert_allclose(got[name], expected[name], rtol=1e-5, atol=1e-6, err_msg=name)
+
+
+def test_rollout_buffer_of_a_longer_replay_is_its_newest_rollout_and_says_what_it_lacks() -> None:
+    reader = ReadsRolloutBuffer()
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=3 * 32, **SMALL).learn(4 * 32, callback=reader)
+    replay, newest = model.replay_buffer, (np.arange(32) + model.replay_buffer.pos - 32) % 96
+    for name, stored in [("observations", replay.observations), ("actions", replay.actions), ("rewards", replay.rewards)]:
+        np.testing.assert_array_equal(reader.seen[-1][name], stored[newest])
+    np.testing.assert_array_equal(reader.seen[-1]["log_probs"], replay.behaviour_log_probs[newest])
+    for name in ("values", "returns", "advantages", "get"):
+        with pytest.raises(AttributeError, match=r"replay_buffer.*last_update_stats"):
+            getattr(model.rollout_buffer, name)
+    with pytest.raises(AttributeError, match="replay_buffer"):
+        model.rollout_buffer.reset()
