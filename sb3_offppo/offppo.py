@@ -129,7 +129,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     ``w = pi_old/mu``. Computed as ``w * PPO-clip(pi/pi_old)`` (identical, and never forms a
     huge ``pi/mu``).
 
-    When it is SB3's PPO (with the same arguments, to float rounding; ``tests/test_ppo_equivalence.py``): with a
+    When it is SB3's PPO (with the same arguments, to float rounding; ``tests/test_ppo_equivalence.py``): with one
+    env (with ``n_envs`` > 1 the update lays the data out time-major where PPO's ``RolloutBuffer`` is env-major, so
+    the same permutation makes other minibatches: updates alike in distribution, not in numbers), a
     replay of one rollout (``buffer_size=n_steps * n_envs``, so ``w = 1`` in every update), an update that takes
     that rollout whole (``sampling`` ``"all"``, ``"stratified"``, or ``"uniform"`` with ``segment_length=n_steps``;
     not ``"newest_plus_uniform"``), GAE's advantage, and the mechanisms PPO lacks off (``lr_adaptation=None``,

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_offppo import OffPolicyPPO
 
@@ -94,11 +95,24 @@ def test_the_identity_holds_for_gaes_advantage_and_every_k_per_rollout_sampling(
         np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), atol=1e-5)
 
 
+def test_with_several_envs_the_same_data_makes_other_minibatches() -> None:
+    """The one-env condition: with 2 envs both collect the same first rollout (tests/test_offppo.py's rollout_buffer
+    test), but OffPolicyPPO flattens it time-major and PPO's RolloutBuffer env-major, so the same permutation draws
+    other minibatches and the networks part (4e-3 here, against 3e-8 with one env)."""
+    settings = {**SETTINGS, "env": make_vec_env("Pendulum-v1", n_envs=2, seed=1)}
+    ppo = PPO("MlpPolicy", **settings).learn(2 * 2 * SETTINGS["n_steps"])
+    settings["env"] = make_vec_env("Pendulum-v1", n_envs=2, seed=1)
+    offppo = OffPolicyPPO("MlpPolicy", buffer_size=2 * SETTINGS["n_steps"], advantage="gae", **MECHANISMS_OFF, **settings)
+    offppo.learn(2 * 2 * SETTINGS["n_steps"])
+    pairs = zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True)
+    assert max(float((a - b).abs().max()) for a, b in pairs) > 1e-4
+
+
 def test_the_docstring_and_the_docs_state_the_identitys_conditions() -> None:
     """Issue 41, item 9: the class docstring said "with a replay of one rollout (and lr_adaptation=None) it is PPO",
     which the default advantage="paper" is not (above). Both it and the docs' algorithm page name each condition."""
     conditions = ('advantage="gae"', "gae_lambda=1", "buffer_size=n_steps * n_envs", "lr_adaptation=None")
-    conditions += ('"newest_plus_uniform"', "segment_length=n_steps", "weight_cap")
+    conditions += ('"newest_plus_uniform"', "segment_length=n_steps", "weight_cap", "one env")
     for text in (OffPolicyPPO.__doc__ or "", (REPO / "docs" / "offppo.md").read_text(encoding="utf-8")):
         flat = " ".join(text.split())
         assert all(condition in flat for condition in conditions), [c for c in conditions if c not in flat]
