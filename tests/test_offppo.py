@@ -315,7 +315,8 @@ def test_identity_env_is_solved() -> None:
         (dict(n_steps=0), "n_steps"),
         (dict(batch_size=0), "batch_size"),
         (dict(n_epochs=0), "n_epochs"),
-        (dict(batch_size=64, n_steps=32), "batch_size"),
+        (dict(batch_size=64, n_steps=32, sampling="stratified"), "batch_size"),  # above one update's samples
+        (dict(batch_size=97, n_steps=32), "batch_size"),  # "all": above the replay's capacity (3 rollouts)
         (dict(buffer_size=16, n_steps=32), "buffer_size"),
         (dict(clip_range=0.0), "clip_range"),
         (dict(clip_range=-0.1), "clip_range"),
