@@ -20,7 +20,7 @@ GRID = "zoo_screen"
 TASKS = ("HalfCheetah-v4", "Walker2d-v4", "Hopper-v4")
 SEEDS = (0, 1, 2)
 REFERENCE = "ppo_zoo"
-CANDIDATES = ("offppo_zoo_geppo", "offppo_zoo_fullclip")
+CANDIDATES = ("offppo_zoo_geppo", "offppo_zoo_fullclip", "offppo_zoo_gae")  # the last: round 2
 
 
 def seed_stats(env_id: str, variant: str) -> np.ndarray | None:
