@@ -3,9 +3,12 @@
 #   python -m benchmarks.runner benchmarks/grids/ablations.yml --jobs 2
 #
 # The rule that decides OffPolicyPPO's defaults from this grid, written on 2026-12-15 before any of
-# its runs existed (the defaults now come from ablations_short: replay of 2 rollouts, sampling
-# "uniform", advantage "paper", no weight cap). The measure is the IQM of the mean evaluation return
-# over training, with its 95% bootstrap CI, over seeds 0-4 (`python -m benchmarks.report`).
+# its runs existed (the class defaults then, 0.1's, came from ablations_short: replay of 2 rollouts,
+# sampling "uniform", advantage "paper", no weight cap; 0.2 made sampling "stratified" the default and
+# 0.4 the reuse configuration, so the rule sets no default now). Every OffPolicyPPO variant pins its
+# choices on hyperparams/offppo_paper.yml: offppo_base's, below, with one factor changed. The measure is
+# the IQM of the mean evaluation return over training, with its 95% bootstrap CI, over seeds 0-4
+# (`python -m benchmarks.report`).
 # - Replay size: 2 rollouts stays unless another size's CI lies wholly above offppo_replay2's on
 #   both Hopper-v4 and Walker2d-v4.
 # - Sampling, advantage and weight cap: each alternative is measured against offppo_base (the one

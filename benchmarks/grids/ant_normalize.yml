@@ -6,7 +6,9 @@
 # OffPolicyPPO's later evaluations pass that score 2 times in 600 and PPO's 76 times in 600, and 11 of the
 # 12 runs end below it. Ant-v4's observations include unscaled velocities, and rl-zoo3's PPO entry for
 # Ant-v4 sets `normalize: true` (its only change from SB3's defaults). This grid changes that one thing:
-# the paper's settings and OffPolicyPPO's pinned defaults, plus VecNormalize (observations and rewards,
+# the paper's settings (hyperparams/offppo_paper.yml) and main.yml's pins for OffPolicyPPO (a 2-rollout
+# replay drawn uniformly: sampling "uniform", K = n_steps samples per update; the paper's advantage, no
+# weight cap, no step-size rule), plus VecNormalize (observations and rewards,
 # gamma 0.99; the evaluation env shares the training statistics and reports raw returns).
 # Decision rule, written before any run:
 #   - a variant "gets above standing still" if, in at least 4 of its 5 seeds, the final evaluation is
@@ -21,8 +23,9 @@
 name: ant_normalize
 description: >-
   Ant-v4 at 1M steps, the paper's settings plus VecNormalize (observations and rewards), for OffPolicyPPO
-  (its pinned defaults, as main.yml) and SB3 PPO. Reference rows main/offppo and main/ppo: the same
-  settings without normalisation, on the same seeds.
+  (main.yml's pins: replay of 2 rollouts, sampling uniform, K uniformly drawn samples per update, the
+  paper's advantage, no weight cap, lr_adaptation null) and SB3 PPO. Reference rows main/offppo and
+  main/ppo: the same settings without normalisation, on the same seeds.
 hyperparams_dir: hyperparams
 reference: {main: [offppo, ppo]}
 envs: [Ant-v4]

@@ -4,7 +4,9 @@
 name: humanoid
 paper_table: true
 description: >-
-  OffPolicyPPO and PPO on Humanoid-v4 at the paper's 10M steps (hyperparams/{offppo,ppo}.yml), seeds 0-9.
+  OffPolicyPPO and PPO on Humanoid-v4 at the paper's 10M steps (hyperparams/{offppo_paper,ppo}.yml;
+  OffPolicyPPO with main.yml's pins: replay of 2 rollouts, sampling uniform, the paper's advantage, no
+  weight cap, lr_adaptation null), seeds 0-9.
 hyperparams_dir: hyperparams
 envs: [Humanoid-v4]
 seeds: "0-9"

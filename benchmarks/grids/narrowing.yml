@@ -18,7 +18,9 @@
 #   python -m benchmarks.runner benchmarks/grids/narrowing.yml --jobs 2
 name: narrowing
 description: >-
-  HalfCheetah-v4 at 300k steps, the paper's settings and OffPolicyPPO's defaults, with and without the
+  HalfCheetah-v4 at 300k steps, the paper's settings and, for OffPolicyPPO, main.yml's pins (replay of
+  2 rollouts, sampling uniform, K uniformly drawn samples per update, the paper's advantage, no weight
+  cap, lr_adaptation null), with and without the
   per-minibatch advantage normalisation (normalize_advantage), for OffPolicyPPO and for PPO, and
   OffPolicyPPO with the advantages centred on their w-weighted mean (advantage_normalization weighted).
   Read the final std and the KL columns of "Every seed".

@@ -2,7 +2,7 @@
 #
 # Why this grid: narrowing_cause.yml showed that the 2-rollout replay, not the paper's advantage, narrows
 # OffPolicyPPO's policy on HalfCheetah-v4 at 1M steps: with fresh data only (replay_rollouts 1) the median
-# final std is 0.153 (PPO 0.164), with the default's 2 rollouts 0.109 (main/offppo). This grid asks
+# final std is 0.153 (PPO 0.164), with main.yml's 2 rollouts 0.109 (main/offppo). This grid asks
 # whether the effect grows with the data's age at a fixed advantage and a fixed amount of data per
 # update: a replay of 4 rollouts, drawn uniformly, K = n_steps samples per update (each transition is
 # still drawn in one update on average over its stay, but up to 3 rollouts old, so the weights spread further).

@@ -3,7 +3,9 @@
 name: smoke
 description: >-
   Pipeline check only (20k steps, one seed): PPO and OffPolicyPPO as PPO (one-rollout replay, gae) at the
-  paper's settings, and OffPolicyPPO with its defaults (hyperparams/offppo.yml, the recommended configuration).
+  paper's settings, and OffPolicyPPO with hyperparams/offppo.yml's entry (the recommended reuse configuration,
+  the class defaults since 0.4: n_steps 512, batch 48, replay of 3 rollouts, sampling all, clip 0.1,
+  lr_adaptation tv).
   Not evidence for or against the paper.
 hyperparams_dir: hyperparams
 envs: [Hopper-v4]

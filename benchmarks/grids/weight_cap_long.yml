@@ -12,8 +12,9 @@
 #   python -m benchmarks.runner benchmarks/grids/weight_cap_long.yml --jobs 2 --seeds 0-4
 name: weight_cap_long
 description: >-
-  Walker2d-v4 at 1M steps, the paper's settings and OffPolicyPPO's defaults (replay of 2 rollouts, K
-  uniformly drawn samples per update, the paper's advantage) with the behaviour weight truncated at
+  Walker2d-v4 at 1M steps, the paper's settings and main.yml's pins for OffPolicyPPO (replay of 2
+  rollouts, sampling uniform, K uniformly drawn samples per update, the paper's advantage, lr_adaptation
+  null) with the behaviour weight truncated at
   2 and at 10. Reference rows main/offppo (no cap) and main/ppo: main.yml's runs on the same seeds.
 hyperparams_dir: hyperparams
 # The report shows these runs of main.yml beside this grid's (same task, settings and seeds).

@@ -13,8 +13,9 @@
 #   python -m benchmarks.runner benchmarks/grids/weighted_norm_long.yml --jobs 2
 name: weighted_norm_long
 description: >-
-  HalfCheetah-v4, Walker2d-v4 and Ant-v4 at 1M steps, the paper's settings and OffPolicyPPO's defaults (replay
-  of 2 rollouts, K uniformly drawn samples per update, the paper's advantage, no weight cap) with the
+  HalfCheetah-v4, Walker2d-v4 and Ant-v4 at 1M steps, the paper's settings and main.yml's pins for
+  OffPolicyPPO (replay of 2 rollouts, sampling uniform, K uniformly drawn samples per update, the paper's
+  advantage, no weight cap, lr_adaptation null) with the
   advantages centred on their w-weighted mean (advantage_normalization weighted). Reference rows
   main/offppo (SB3's plain mean) and main/ppo: main.yml's runs on the same seeds.
 hyperparams_dir: hyperparams
