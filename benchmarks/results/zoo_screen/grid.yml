@@ -26,6 +26,17 @@
 #   offppo_zoo in zoo_confirm.yml (5 tasks, seeds 0-4, 1M steps). If none is promising, nothing is confirmed: the
 #   notes read the diagnostics (KL, TV, std, rate, ESS) and name the next rule to screen.
 # - Three seeds cannot separate small effects: the screen only ranks; the confirmation decides.
+#
+# Round 2, added at 01:50 UTC on 2026-12-21, after seed 0 of round 1 had finished on all three tasks and before any
+# round-2 run (so this is no longer blind to round 1's first seeds; the confirmation decides):
+# - offppo_zoo_gae: offppo_zoo_fullclip with GAE's advantage (advantage "gae": A = v_j - V(s_j) on the V-trace
+#   targets) instead of the paper's (A = r_j + gamma v_{j+1} - V(s_j)). On-policy, the paper's advantage is
+#   delta_t + gamma (v_{t+1} - V(s_{t+1})) where GAE's is delta_t + gamma lambda (v_{t+1} - V(s_{t+1})): the zoo's
+#   tuned gae_lambda (0.92, 0.95, 0.99) only keeps the meaning it had for PPO with "gae". Why now: fullclip leads
+#   PPO early on seed 0 (mean evaluation +9% on HalfCheetah, +27% on Walker2d) but ends below it on Walker2d
+#   (final -9%); a rule that keeps what the entry tunes should keep lambda's meaning too.
+# - It is judged by the same pass test against ppo_zoo; the configuration confirmed is the promising candidate of
+#   either round with the largest geometric mean of the mean-evaluation ratios.
 #   python -m benchmarks.runner benchmarks/grids/zoo_screen.yml --jobs 2
 #   python benchmarks/results/zoo_screen/decide.py
 name: zoo_screen
@@ -33,7 +44,8 @@ description: >-
   Hopper-v4, Walker2d-v4 and HalfCheetah-v4 at 300k steps, seeds 0-2. ppo_zoo: rl-zoo3's own tuned PPO entries
   (installed rl_zoo3/hyperparams/ppo.yml, VecNormalize). offppo_zoo_geppo and offppo_zoo_fullclip: the same
   entries through sb3_offppo.from_ppo_hyperparams (a 3-rollout replay, every stored sample in every update,
-  PPO's minibatch count; clip times 0.5 or unchanged; the zoo's rate, no step-size rule).
+  PPO's minibatch count; clip times 0.5 or unchanged; the zoo's rate, no step-size rule); round 2,
+  offppo_zoo_gae: offppo_zoo_fullclip with GAE's advantage.
 hyperparams_dir: rl_zoo3
 envs: [HalfCheetah-v4, Walker2d-v4, Hopper-v4]
 seeds: [0, 1, 2]
@@ -53,3 +65,7 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: paper}
+  offppo_zoo_gae:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
