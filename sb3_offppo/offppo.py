@@ -247,7 +247,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     # False runs SB3's policy methods everywhere (the tests compare the two).
     use_fast_policy: bool = True
     # Opt-in: a Gaussian MlpPolicy's gradient step (MlpPolicyKernels.losses_and_gradients) through
-    # torch.compile. About twice as fast per step on this CPU, after a compile of ~20 s per minibatch shape;
+    # torch.compile. About 1.2 times as fast per step (0.34 against 0.40 ms on an AMD EPYC; docs, algorithm page),
+    # after a compile of ~20 s per minibatch shape;
     # losses and gradients then equal the eager step's to rounding, no longer bit for bit. Not saved.
     compile_gradient_step: bool = False
 
