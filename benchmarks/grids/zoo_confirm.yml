@@ -2,7 +2,8 @@
 #
 # ppo_zoo: rl-zoo3's own PPO entries (installed rl_zoo3/hyperparams/ppo.yml, 2.9.2; VecNormalize), as zoo_screen's.
 # offppo_zoo: the same entries through sb3_offppo.from_ppo_hyperparams with the arguments zoo_screen's rule chose
-# (benchmarks/results/zoo_screen/notes.md); it is added to this file with them, before its first run here.
+# (benchmarks/results/zoo_screen/notes.md): a 3-rollout replay, every stored sample in every update, PPO's minibatch
+# count and clip range, GAE's advantage, the zoo's rate; added before its first run here.
 #
 # Decision rule, written before any run (2026-12-21), the issue's "Done when":
 # - Statistics over seeds 0-4 per task: IQM with 95% stratified-bootstrap CIs (rliable, as the report) of the
@@ -34,4 +35,10 @@ variants:
   ppo_zoo:
     algo: ppo
     hyperparams: ppo
+  # zoo_screen's choice (decided 2026-12-21 by its rule: offppo_zoo_gae, passes on 3 of 3 tasks, geometric mean of
+  # the mean-evaluation ratios 1.298 against fullclip's 1.135 and geppo's 0.943), added before its first run here.
+  offppo_zoo:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
 efficiency_target: zoo_confirm/ppo_zoo

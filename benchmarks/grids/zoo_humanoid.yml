@@ -23,3 +23,9 @@ variants:
   ppo_zoo:
     algo: ppo
     hyperparams: ppo
+  # zoo_screen's choice (decided 2026-12-21 by its rule: offppo_zoo_gae, passes on 3 of 3 tasks, geometric mean of
+  # the mean-evaluation ratios 1.298 against fullclip's 1.135 and geppo's 0.943), added before its first run here.
+  offppo_zoo:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
