@@ -1,0 +1,44 @@
+# Confirmation for issue 39: OffPolicyPPO with reuse on top of rl-zoo3's tuned PPO, against that PPO, at 1M steps.
+#
+# ppo_zoo: rl-zoo3's own PPO entries (installed rl_zoo3/hyperparams/ppo.yml, 2.9.2; VecNormalize), as zoo_screen's.
+# offppo_zoo: the same entries through sb3_offppo.from_ppo_hyperparams with the arguments zoo_screen's rule chose
+# (benchmarks/results/zoo_screen/notes.md): a 3-rollout replay, every stored sample in every update, PPO's minibatch
+# count and clip range, GAE's advantage, the zoo's rate; added before its first run here.
+#
+# Decision rule, written before any run (2026-12-21), the issue's "Done when":
+# - Statistics over seeds 0-4 per task: IQM with 95% stratified-bootstrap CIs (rliable, as the report) of the
+#   mean evaluation return (all 101 evaluations) and of the final return (mean of the last five evaluations).
+# - offppo_zoo wins if all of these hold: no run diverges; its mean-evaluation IQM is above ppo_zoo's on at least
+#   4 of the 5 tasks, with the two intervals apart on at least 2; on no task is its final-return IQM more than 5%
+#   below ppo_zoo's; its sample-efficiency ratio against ppo_zoo (the report's: ppo_zoo's 1M-step final return
+#   reached in 1/x of the steps) is at least 1.5 on at least 3 tasks; it reaches the paper's threshold of 3000 on
+#   Hopper, HalfCheetah and Walker2d in at least 3 of 5 seeds each; and its training steps/s (evaluation excluded)
+#   is at least ppo_zoo's on every task, the runs made on the same machine two at a time.
+# - If it wins, hyperparams/offppo.yml's MuJoCo entries become offppo_zoo's (from_ppo entries) and today's
+#   recommended configuration stays reachable through -conf. If it misses, the notes explain why from the
+#   diagnostics (KL, TV, std, rate, ESS) and the next rule is screened.
+#   python -m benchmarks.runner benchmarks/grids/zoo_confirm.yml --jobs 2
+name: zoo_confirm
+paper_table: false
+description: >-
+  rl-zoo3's tuned PPO (ppo_zoo: the installed rl_zoo3/hyperparams/ppo.yml, VecNormalize) against the same entries
+  with reuse (offppo_zoo: sb3_offppo.from_ppo_hyperparams, the arguments zoo_screen chose), five MuJoCo v4 tasks,
+  1M steps, seeds 0-4.
+hyperparams_dir: rl_zoo3
+envs: [Swimmer-v4, Hopper-v4, HalfCheetah-v4, Walker2d-v4, Ant-v4]
+seeds: "0-4"
+n_timesteps: 1000000
+eval_freq: 10000
+n_eval_episodes: 5
+checkpoint_freq: 50000
+variants:
+  ppo_zoo:
+    algo: ppo
+    hyperparams: ppo
+  # zoo_screen's choice (decided 2026-12-21 by its rule: offppo_zoo_gae, passes on 3 of 3 tasks, geometric mean of
+  # the mean-evaluation ratios 1.298 against fullclip's 1.135 and geppo's 0.943), added before its first run here.
+  offppo_zoo:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+efficiency_target: zoo_confirm/ppo_zoo
