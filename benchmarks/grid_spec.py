@@ -99,21 +99,23 @@ ZOO_HYPERPARAMS_NAME = "rl_zoo3"
 def resolve_hyperparams_dir(value: str | Path) -> Path:
     """A grid's ``hyperparams_dir``: ``rl_zoo3`` (the installed zoo's files), else a folder relative to the repo root."""
     if str(value) == ZOO_HYPERPARAMS_NAME:
-        import rl_zoo3
+        from sb3_offppo.zoo import ZOO_HYPERPARAMS_DIR
 
-        return Path(rl_zoo3.__file__).resolve().parent / "hyperparams"
+        return ZOO_HYPERPARAMS_DIR
     return REPO_ROOT / value
 
 
 def read_zoo_hyperparams(path: Path, env_id: str) -> tuple[dict[str, Any], str]:
-    """The entry for ``env_id`` of an rl-zoo3 hyperparameter file (falling back to ``default``, as the zoo does)."""
+    """The entry for ``env_id`` of an rl-zoo3 hyperparameter file, found as the zoo finds it
+    (:func:`sb3_offppo.zoo.entry_for`: the env's own entry, else ``default``), and where it came from."""
+    from sb3_offppo.zoo import entry_for
+
     with open(path, encoding="utf-8") as f:
         table = yaml.safe_load(f) or {}
-    if env_id in table:
-        return dict(table[env_id]), f"{path}:{env_id}"
-    if "default" in table:
-        return dict(table["default"]), f"{path}:default"
-    raise ValueError(f"no hyperparameters for {env_id} (and no 'default') in {path}")
+    entry = entry_for(table, env_id)
+    if entry is None:
+        raise ValueError(f"no hyperparameters for {env_id} (and no 'default') in {path}")
+    return entry, f"{path}:{env_id if env_id in table else 'default'}"
 
 
 def load_grid(
