@@ -17,7 +17,8 @@ published returns beside ours (issue 40): the report's section "Return against w
   training ends before the budget has no value there; a diverged run keeps its last evaluation from the divergence on
   (as the report counts it elsewhere), up to its planned steps and at any number of minutes.
 - **A cell** of the "what to pick" table: the IQM over seeds (rliable's, with its 95% stratified-bootstrap interval)
-  of the runs' values within the budget; "not reached: runs end at ..." if any run's training ends before it.
+  of the runs' values within the budget. Where a run's training ends before the budget it counts with its last
+  evaluation, what a user whose run is over has then, and the cell reads "≥ ..., runs end at ...": a lower bound.
   Minutes: the runs on the one CPU with the most finished runs of that algorithm on that task (ties: by the
   CPU's name), named in the cell. The largest IQM in each column (per task) is in bold.
 """
@@ -170,10 +171,12 @@ def within_budget(run: Run, axis: str, budget: float) -> float | None:
 
 
 class Cell(NamedTuple):
-    """One cell of the "what to pick" table: the IQM (None: the budget is not reached) and its text, unbolded."""
+    """One cell of the "what to pick" table: the IQM (None: no run) and its text, unbolded. ``lower_bound``: some run's
+    training ends before the budget, so the IQM is of what the runs have when they end, which the budget exceeds."""
 
     iqm: float | None
     text: str
+    lower_bound: bool = False
 
 
 def _span(values: Sequence[float], axis: str) -> str:
@@ -188,16 +191,20 @@ def _fmt_steps(steps: float) -> str:
 
 
 def budget_cell(runs: Sequence[Run], axis: str, budget: float, reps: int, cpu_letter: str | None = None) -> Cell:
-    """IQM [95% CI] over ``runs`` of their return within the budget, or where they end if one does not reach it."""
+    """IQM [95% CI] over ``runs`` of their return within the budget. Where a run's training ends before it, the run
+    counts with its last evaluation (what a user whose run is over has at the budget) and the cell is a lower bound,
+    "≥", that says where the runs end."""
     if not runs:
         return Cell(None, "not run")
-    values = [within_budget(r, axis, budget) for r in runs]
-    on = f", CPU {cpu_letter}" if cpu_letter else ""
-    if any(v is None for v in values):
-        ends = [run_end(r, axis) for r in runs]
-        return Cell(None, f"not reached: runs end at {_span(ends, axis)}{on}")
+    within = [within_budget(r, axis, budget) for r in runs]
+    values = [float(r.evals["mean_return"].iloc[-1]) if v is None else v for r, v in zip(runs, within, strict=True)]
+    lower_bound = any(v is None for v in within)
     iqm, lo, hi = iqm_with_ci({"runs": np.array(values, dtype=float)[:, None]}, reps)["runs"]
     ci = f"[{lo:.0f}, {hi:.0f}]" if len(values) >= 2 else "(no CI)"
+    on = f", CPU {cpu_letter}" if cpu_letter else ""
+    if lower_bound:
+        ends = _span([run_end(r, axis) for r in runs], axis)
+        return Cell(iqm, f"≥ {iqm:.0f} {ci} n={len(values)}{on}, runs end at {ends}", lower_bound=True)
     return Cell(iqm, f"{iqm:.0f} {ci} n={len(values)}{on}")
 
 
@@ -264,7 +271,8 @@ def summary_table(by_task: dict[str, dict[str, list[Cell]]]) -> str:
         for j in range(len(budget_columns())):
             best = column_best(cells, j)
             winners = [name for name, c in cells.items() if best is not None and c[j].iqm == best]
-            row.append(f"{' = '.join(winners)} ({best:.0f})" if best is not None else "none reached")
+            bound = "≥ " if any(cells[name][j].lower_bound for name in winners) else ""
+            row.append(f"{' = '.join(winners)} ({bound}{best:.0f})" if best is not None else "no runs")
         rows.append(row)
     return md_table(["task", *(h for h, _, _ in budget_columns())], rows)
 
@@ -479,15 +487,23 @@ def section(
         "Per run, the return of its **last evaluation at or before the budget**, as a user who stops then has it "
         "(a step budget admits an evaluation up to half an evaluation interval past it: a PPO rollout puts the one "
         "'at 100k' at 100,352). A cell: the IQM over seeds with its 95% stratified-bootstrap interval (rliable) and "
-        "the number of runs. 'not reached' where a run's training ends before the budget, with where the runs end (a diverged "
-        "run keeps its last evaluation). Minutes: one core's training clock, over the runs on the CPU with the most "
+        "the number of runs. '≥' where a run's training ends before the budget: such a run counts with its last "
+        "evaluation, what its user has at the budget, so the cell is a lower bound, and it says where the runs end (a "
+        "diverged run keeps its last evaluation). Minutes: one core's training clock, over the runs on the CPU with the most "
         "finished runs of that algorithm on that task (its letter in the cell; speeds differ between CPUs, so a "
         "minute column compares across letters only roughly). **Bold**: the largest IQM of the column.",
         "",
         *table_lines,
     ]
     if by_task:
-        lines += ["### In short: the largest IQM within each budget", "", summary_table(by_task), ""]
+        lines += [
+            "### In short: the largest IQM within each budget",
+            "",
+            "'≥': the winner's runs end before the budget (a lower bound, above every other cell's value).",
+            "",
+            summary_table(by_task),
+            "",
+        ]
     lines += [
         "### Final returns beside published ones",
         "",

@@ -111,7 +111,7 @@ def test_within_budget_takes_the_last_evaluation_at_or_before_it() -> None:
     assert time_views.within_budget(diverged, "minutes", 60) == 3.0
 
 
-def test_what_to_pick_table_marks_the_best_of_each_column_and_says_what_is_not_reached(tmp_path: Path) -> None:
+def test_what_to_pick_table_marks_the_best_of_each_column_and_bounds_runs_that_end_before_the_budget(tmp_path: Path) -> None:
     root = tmp_path / "results"
     write_results(root)
     out = tmp_path / "site" / "REPORT.md"
@@ -123,9 +123,9 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_says_what_is_not_r
     assert rows["OffPolicyPPO (recommended)"] == [
         "301 n=3",
         "901 n=3",
-        "**3001 n=3**",
+        "3001 n=3",  # SAC's 300k-step runs already have more
         "1 n=3, CPU A",  # 10 minutes per 100k: at 5 min only the step-0 evaluation
-        "**301 n=3, CPU A**",
+        "301 n=3, CPU A",  # PPO's runs, over by 10 min, have more
         "1801 n=3, CPU A",
     ]
     # Minutes: only CPU X's three runs (the most on one CPU); the CPU Y run and the unrecorded one are left out.
@@ -134,16 +134,17 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_says_what_is_not_r
         "452 n=5",
         "1502 n=5",
         "**751 n=3, CPU A**",
-        "not reached: runs end at 10 min, CPU A",
-        "not reached: runs end at 10 min, CPU A",
+        # Its runs end at 10 min with 1500 + k: at 15 and 60 min a user has those, at least.
+        "**≥ 1501 n=3, CPU A, runs end at 10 min**",
+        "≥ 1501 n=3, CPU A, runs end at 10 min",
     ]
     # Each cell with more than one run carries its 95% interval, which holds the IQM.
-    interval = re.search(r"\| \*\*3001 \[(\d+), (\d+)\] n=3\*\* \|", text)
+    interval = re.search(r"\| 3001 \[(\d+), (\d+)\] n=3 \|", text)
     assert interval and int(interval[1]) <= 3001 <= int(interval[2])
     assert rows["SAC"] == [
         "**2501 n=3**",
         "**3501 n=3**",
-        "not reached: runs end at 300k",
+        "**≥ 3501 n=3, runs end at 300k**",  # the 1M-step budget: what its 300k-step runs end with
         "1 n=3, CPU B",
         "1 n=3, CPU B",
         "3201 n=3, CPU B",  # at 60 min exactly: the 200k evaluation
@@ -151,7 +152,7 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_says_what_is_not_r
     assert rows["TD3"] == [
         "2000 (no CI) n=1",
         "3300 (no CI) n=1",
-        "not reached: runs end at 300k",
+        "≥ 3300 (no CI) n=1, runs end at 300k",
         "0 (no CI) n=1, CPU A",
         "0 (no CI) n=1, CPU A",
         "**3300 (no CI) n=1, CPU A**",  # its run ends at 60 min: it reaches the budget
@@ -161,8 +162,8 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_says_what_is_not_r
     assert "Minutes on the CPU named by its letter: CPU A = CPU X (AVX2); CPU B = CPU Y (AVX2)." in text
     assert "does not record): PPO (paper's settings) 1 run." in text  # the unrecorded CPU's run is left off the time axis
     assert (
-        "| Hopper-v4 | SAC (2501) | SAC (3501) | OffPolicyPPO (recommended) (3001) | PPO (paper's settings) (751) "
-        "| OffPolicyPPO (recommended) (301) | TD3 (3300) |" in text
+        "| Hopper-v4 | SAC (2501) | SAC (3501) | SAC (≥ 3501) | PPO (paper's settings) (751) "
+        "| PPO (paper's settings) (≥ 1501) | TD3 (3300) |" in text
     )
     # Published rows beside ours, under the algorithm they belong to.
     final = text.split("### Final returns beside published ones")[1]
