@@ -1,0 +1,212 @@
+"""zoo_confirm's decision rule (written in benchmarks/grids/zoo_confirm.yml before any run), offppo_zoo against ppo_zoo.
+
+Run from the repository root: ``python benchmarks/results/zoo_confirm/decide.py [results] [--reps N]``. It prints, per
+task, the finished seeds of each variant and every quantity the rule names, then each clause with its verdict; a
+clause whose tasks are not all finished (seeds 0-4 of both variants) reads "pending", with what the finished seeds
+say so far. The quantities are computed as the report computes them:
+
+- mean evaluation return: the mean of a run's evaluations (all 101), ``benchmarks.stats.mean_eval_return``;
+- final return: the mean of a run's last five evaluations (the rule's definition);
+- IQM and 95% stratified-bootstrap interval over seeds: ``benchmarks.stats.iqm_with_ci`` (rliable);
+- sample-efficiency ratio: ``benchmarks.efficiency`` with ppo_zoo's 1M-step final return as the target
+  (``efficiency_target: zoo_confirm/ppo_zoo``);
+- the paper's threshold reached: the evaluation curve at or above it at some evaluation (Table 1's
+  ``stats.run_time_to_threshold(run, "eval")``);
+- training steps/s: ``done.json``'s ``num_timesteps / train_wall_s`` (evaluation and checkpoints excluded), the mean
+  over seeds; both variants ran two at a time on the same machine (``meta.json`` names its CPU).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for the report's own statistics
+from benchmarks import efficiency
+from benchmarks.stats import THRESHOLDS, iqm_with_ci, task_of, time_to_threshold
+
+GRID = "zoo_confirm"
+TASKS = ("Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4")
+THRESHOLD_TASKS = ("Hopper-v4", "HalfCheetah-v4", "Walker2d-v4")
+SEEDS = tuple(range(5))
+REFERENCE, CANDIDATE = "ppo_zoo", "offppo_zoo"
+BUDGET = 1_000_000
+
+
+def finished(results: Path, env_id: str, variant: str) -> list[dict]:
+    """The finished seeds of one variant on one task: evaluation curve, done.json and steps/s."""
+    runs = []
+    for seed in SEEDS:
+        run_dir = results / GRID / env_id / variant / f"seed_{seed}"
+        if not (run_dir / "done.json").exists():
+            continue
+        done = json.loads((run_dir / "done.json").read_text())
+        evals = pd.read_csv(run_dir / "evals.csv")
+        runs.append(
+            {
+                "seed": seed,
+                "steps": evals["timesteps"].to_numpy(dtype=float),
+                "returns": evals["mean_return"].to_numpy(dtype=float),
+                "diverged": "diverged" in done,
+                "steps_per_s": float(done["num_timesteps"]) / float(done["train_wall_s"]),
+            }
+        )
+    return runs
+
+
+def iqm_ci(values: list[float], reps: int) -> tuple[float, float, float]:
+    return iqm_with_ci({"runs": np.asarray(values, dtype=float)[:, None]}, reps)["runs"]
+
+
+def task_row(results: Path, env_id: str, reps: int) -> dict:
+    """Every quantity of the rule on one task (those that need both variants only when both have runs)."""
+    row: dict = {"env_id": env_id}
+    for variant in (REFERENCE, CANDIDATE):
+        runs = finished(results, env_id, variant)
+        row[variant] = runs
+        if not runs:
+            continue
+        row[f"{variant}.mean"] = iqm_ci([r["returns"].mean() for r in runs], reps)
+        row[f"{variant}.final"] = iqm_ci([r["returns"][-efficiency.WINDOW :].mean() for r in runs], reps)
+        row[f"{variant}.steps_per_s"] = float(np.mean([r["steps_per_s"] for r in runs]))
+        threshold = THRESHOLDS[task_of(env_id)]
+        row[f"{variant}.reached"] = sum(time_to_threshold(r["steps"], r["returns"], threshold) is not None for r in runs)
+    if row[REFERENCE] and row[CANDIDATE]:
+        target = efficiency.target_return([r["returns"] for r in row[REFERENCE]])
+        length = min(len(r["returns"]) for r in row[CANDIDATE])
+        curves = np.array([r["returns"][:length] for r in row[CANDIDATE]])
+        row["target"] = target
+        row["ratio"] = efficiency.efficiency_ratio(row[CANDIDATE][0]["steps"][:length], curves, target, BUDGET, reps)
+    return row
+
+
+def fmt(ci: tuple[float, float, float] | None) -> str:
+    return "" if ci is None else f"{ci[0]:.0f} [{ci[1]:.0f}, {ci[2]:.0f}]"
+
+
+def clause(name: str, complete: bool, holds: bool, detail: str) -> bool | None:
+    verdict = ("holds" if holds else "fails") if complete else f"pending (so far it {'holds' if holds else 'fails'})"
+    print(f"- {name}: {verdict}. {detail}")
+    return holds if complete else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", nargs="?", default="benchmarks/results", type=Path)
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (the report's default)")
+    args = parser.parse_args(argv)
+    rows = [task_row(args.results, env_id, args.reps) for env_id in TASKS]
+    header = [
+        "task",
+        "seeds ppo_zoo / offppo_zoo",
+        "mean evaluation IQM ppo_zoo",
+        "offppo_zoo",
+        "final IQM ppo_zoo",
+        "offppo_zoo",
+        "efficiency ratio",
+        "seeds at the threshold",
+        "steps/s ppo_zoo / offppo_zoo",
+    ]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for row in rows:
+        seeds = " / ".join(",".join(str(r["seed"]) for r in row[v]) or "none" for v in (REFERENCE, CANDIDATE))
+        ratio = row.get("ratio")
+        ratio_text = (
+            "" if ratio is None else f"{ratio.ratio:.1f} [{ratio.low:.1f}, {ratio.high:.1f}] (target {row['target']:.0f})"
+        )
+        reached = " / ".join(str(row.get(f"{v}.reached", "")) for v in (REFERENCE, CANDIDATE))
+        speed = " / ".join(f"{row[f'{v}.steps_per_s']:.0f}" if row[v] else "" for v in (REFERENCE, CANDIDATE))
+        cells = [
+            row["env_id"],
+            seeds,
+            fmt(row.get(f"{REFERENCE}.mean")),
+            fmt(row.get(f"{CANDIDATE}.mean")),
+            fmt(row.get(f"{REFERENCE}.final")),
+            fmt(row.get(f"{CANDIDATE}.final")),
+            ratio_text,
+            reached,
+            speed,
+        ]
+        print("| " + " | ".join(cells) + " |")
+    print()
+    both = [r for r in rows if r[REFERENCE] and r[CANDIDATE]]
+    complete = all(len(r[v]) == len(SEEDS) for r in rows for v in (REFERENCE, CANDIDATE))
+    print(f"Tasks with runs of both variants: {len(both)} of {len(TASKS)}; all seeds finished: {complete}.")
+    verdicts = []
+    diverged = [
+        f"{r['env_id']} {v} seed {run['seed']}"
+        for r in rows
+        for v in (REFERENCE, CANDIDATE)
+        for run in r[v]
+        if run["diverged"]
+    ]
+    verdicts.append(clause("no run diverges", complete, not diverged, f"Diverged: {', '.join(diverged) or 'none'}."))
+    above = [r["env_id"] for r in both if r[f"{CANDIDATE}.mean"][0] > r[f"{REFERENCE}.mean"][0]]
+    apart = [r["env_id"] for r in both if r[f"{CANDIDATE}.mean"][1] > r[f"{REFERENCE}.mean"][2]]
+    verdicts.append(
+        clause(
+            "mean-evaluation IQM above ppo_zoo's on >= 4 of 5 tasks, intervals apart on >= 2",
+            complete,
+            len(above) >= 4 and len(apart) >= 2,
+            f"Above on {len(above)} ({', '.join(above) or 'none'}); apart on {len(apart)} ({', '.join(apart) or 'none'}).",
+        )
+    )
+    behind = [
+        r["env_id"]
+        for r in both
+        if r[f"{CANDIDATE}.final"][0] < r[f"{REFERENCE}.final"][0] - 0.05 * abs(r[f"{REFERENCE}.final"][0])
+    ]
+    verdicts.append(
+        clause(
+            "final-return IQM at most 5% below ppo_zoo's on every task",
+            complete,
+            not behind,
+            f"More than 5% below on: {', '.join(behind) or 'none'}.",
+        )
+    )
+    efficient = [r["env_id"] for r in both if r["ratio"].ratio >= 1.5]
+    verdicts.append(
+        clause(
+            "sample-efficiency ratio >= 1.5 on >= 3 tasks",
+            complete,
+            len(efficient) >= 3,
+            f"At least 1.5 on {len(efficient)} ({', '.join(efficient) or 'none'}).",
+        )
+    )
+    short = [
+        f"{r['env_id']} ({r.get(f'{CANDIDATE}.reached', 0)} of {len(r[CANDIDATE])})"
+        for r in rows
+        if r["env_id"] in THRESHOLD_TASKS and r.get(f"{CANDIDATE}.reached", 0) < 3
+    ]
+    verdicts.append(
+        clause(
+            "threshold 3000 reached in >= 3 of 5 seeds on Hopper, HalfCheetah and Walker2d",
+            complete,
+            not short,
+            f"Short of 3 seeds: {', '.join(short) or 'none'}.",
+        )
+    )
+    slower = [r["env_id"] for r in both if r[f"{CANDIDATE}.steps_per_s"] < r[f"{REFERENCE}.steps_per_s"]]
+    verdicts.append(
+        clause(
+            "training steps/s at least ppo_zoo's on every task",
+            complete,
+            not slower,
+            f"Slower on: {', '.join(slower) or 'none'}.",
+        )
+    )
+    if None in verdicts:
+        print("\nDecision: pending (not all runs finished).")
+    else:
+        print(f"\nDecision: offppo_zoo {'wins' if all(verdicts) else 'does not win'} by the rule.")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
