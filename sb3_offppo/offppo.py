@@ -1124,13 +1124,13 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             # Exact KL(pi_old || pi_new) on the update's states, after the update (paper Figure 3).
             new_distribution = self.policy.get_distribution(batch.observations)
             kl_old_new = distribution_kl(batch.old_distribution, new_distribution.distribution).mean()
-            weights = batch.weights
-            # GePPO's total-variation estimate 0.5 * mean(|pi/mu - pi_old/mu|) = 0.5 * mean(w |pi/pi_old - 1|), with
-            # the untruncated w = pi_old/mu (issue 41, item 7): weight_cap shapes the objective, not the measurement
-            # that the step-size rule reads (the approximate KL's weights likewise).
-            true_weights = th.exp(batch.log_rhos.reshape(-1))
+            # Every measurement of how off-policy the data is uses the untruncated w = pi_old/mu (issue 41, item 7):
+            # weight_cap shapes the objective, not what is measured. GePPO's total-variation estimate
+            # 0.5 * mean(|pi/mu - pi_old/mu|) = 0.5 * mean(w |pi/pi_old - 1|), which the step-size rule reads, the
+            # approximate KL's weights, and the ESS and quantiles of w logged here.
+            weights = th.exp(batch.log_rhos.reshape(-1))
             new_ratio = th.exp(new_distribution.log_prob(batch.actions) - batch.old_log_prob)
-            total_variation = 0.5 * (true_weights * (new_ratio - 1).abs()).mean()
+            total_variation = 0.5 * (weights * (new_ratio - 1).abs()).mean()
             quantiles = weight_quantiles(weights)
             stats_tensors = {
                 # Means over the update's minibatches (approx_kl: over the last epoch's, as PPO).
@@ -1142,6 +1142,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 "weight_q50": quantiles[1],
                 "weight_q95": quantiles[2],
                 "weight_max": weights.max(),
+                # Fraction of samples whose w the surrogate truncated at weight_cap (0 without one).
+                "weight_cap_fraction": (batch.weights < weights).float().mean(),
                 "data_age": batch.ages.mean(),
                 # Fraction of steps whose rho_t was truncated: pi_old/mu > rho_bar.
                 "rho_clip_fraction": (batch.log_rhos > np.log(self.rho_bar)).float().mean(),

@@ -589,8 +589,9 @@ def test_lr_adaptation_moves_the_rate_and_survives_save_and_load(tmp_path: pathl
 @pytest.mark.parametrize("weight_cap", [None, 1.0])
 def test_total_variation_matches_geppos_form(weight_cap: float | None) -> None:
     """train/tv is GePPO's 0.5 * mean(|pi/mu - pi_old/mu|) over the update's data, recomputed here from the
-    replay's arrays with a copy of the policy taken before the update. With weight_cap too (issue 41, item 7): the
-    cap shapes the surrogate, not the measurement, which the step-size rule reads."""
+    replay's arrays with a copy of the policy taken before the update; the ESS and quantiles of w likewise. With
+    weight_cap too (issue 41, item 7): the cap shapes the surrogate, not the measurements (the step-size rule reads
+    the TV), and train/weight_cap_fraction says how often it bit."""
     import copy
 
     model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=64, sampling="all", weight_cap=weight_cap, **SMALL)
@@ -608,9 +609,19 @@ def test_total_variation_matches_geppos_form(weight_cap: float | None) -> None:
         log_old = old_policy.get_distribution(obs).log_prob(actions)
         log_new = model.policy.get_distribution(obs).log_prob(actions)
     expected = 0.5 * th.mean(th.abs(th.exp(log_new - log_mu) - th.exp(log_old - log_mu)))
-    assert model.last_update_stats["tv"] == pytest.approx(float(expected), rel=1e-4)
-    if weight_cap is not None:
-        assert model.last_update_stats["weight_max"] <= weight_cap < float(th.exp(log_old - log_mu).max())  # it capped
+    stats = model.last_update_stats
+    assert stats["tv"] == pytest.approx(float(expected), rel=1e-4)
+    # The ESS and quantiles of w are of the untruncated w too, whatever the cap.
+    w = th.exp(log_old - log_mu).double()
+    assert stats["ess"] == pytest.approx(float(w.sum() ** 2 / (len(w) * (w**2).sum())), rel=1e-4)
+    assert stats["weight_max"] == pytest.approx(float(w.max()), rel=1e-4)
+    assert stats["weight_q50"] == pytest.approx(float(w.quantile(0.5)), rel=1e-4)
+    if weight_cap is None:
+        assert stats["weight_cap_fraction"] == 0.0
+    else:
+        assert stats["weight_max"] > weight_cap  # the cap bit: the surrogate's w were truncated
+        assert stats["weight_cap_fraction"] == pytest.approx(float((w > weight_cap).double().mean()), abs=1e-6)
+        assert 0 < stats["weight_cap_fraction"] < 1
 
 
 def test_logged_approx_kl_is_the_last_epochs_mean_as_the_readme_says(monkeypatch: pytest.MonkeyPatch) -> None:
