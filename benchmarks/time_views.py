@@ -187,7 +187,8 @@ def _span(values: Sequence[float], axis: str) -> str:
 
 
 def _fmt_steps(steps: float) -> str:
-    return f"{steps / 1000:.0f}k"
+    """"300k", or "1M" from a million on ("1.5M")."""
+    return f"{steps / 1e6:g}M" if steps >= 1e6 else f"{steps / 1000:.0f}k"
 
 
 def budget_cell(runs: Sequence[Run], axis: str, budget: float, reps: int, cpu_letter: str | None = None) -> Cell:

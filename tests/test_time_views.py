@@ -118,7 +118,8 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_bounds_runs_that_e
     assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
     text = out.read_text().split("## Return against wall-clock time")[1].split("## Grid")[0]
     rows = table_rows(text, "Hopper-v4")
-    # Columns: 100k, 300k, 1000k steps, 5, 15, 60 min. Rows from fake curves: offppo 300 i + k over k = 0-2 -> IQM
+    assert "| algorithm (runs) | 100k steps | 300k steps | 1M steps | 5 min | 15 min | 60 min |" in text
+    # Columns: 100k, 300k, 1M steps, 5, 15, 60 min. Rows from fake curves: offppo 300 i + k over k = 0-2 -> IQM
     # (the mean of 3) 300 i + 1; ppo 150 i + k over k = 0-4 -> IQM (the middle three) 150 i + 2.
     assert rows["OffPolicyPPO (recommended)"] == [
         "301 n=3",
@@ -169,9 +170,9 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_bounds_runs_that_e
     final = text.split("### Final returns beside published ones")[1]
     lines = [line for line in final.splitlines() if line.startswith("| ours") or line.startswith("| external")]
     assert [without_ci(line.strip("| ").split(" | ")[1]) for line in lines] == [
-        "3001 n=3 at 1000k",
+        "3001 n=3 at 1M",
         "not run",
-        "1502 n=5 at 1000k",
+        "1502 n=5 at 1M",
         "not run",
         "2410",  # rl-zoo3 PPO
         "2383",  # CleanRL PPO
