@@ -187,7 +187,7 @@ def _span(values: Sequence[float], axis: str) -> str:
 
 
 def _fmt_steps(steps: float) -> str:
-    """"300k", or "1M" from a million on ("1.5M")."""
+    """Steps as "300k", or as "1M" from a million on ("1.5M")."""
     return f"{steps / 1e6:g}M" if steps >= 1e6 else f"{steps / 1000:.0f}k"
 
 
