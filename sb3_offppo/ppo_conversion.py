@@ -16,9 +16,10 @@ everything that entry tunes and adds reuse on top. :func:`from_ppo_hyperparams` 
   minibatches per epoch, so ``batch_size`` grows by ``replay_rollouts``: the same gradient steps per update as the
   PPO entry, each on ``replay_rollouts`` times as many samples; ``"fixed_size"`` keeps PPO's ``batch_size``
   (``replay_rollouts`` times the gradient steps);
-- ``clip_scale="geppo"`` multiplies the clip range by GePPO's ``2 / (M + 1)`` (M = ``replay_rollouts``), which keeps
-  the total policy change per sample over its life in the replay at PPO's; a number multiplies it by that number
-  (``1.0``: PPO's clip range as it is);
+- ``clip_scale`` multiplies the clip range: by default ``1.0``, PPO's clip range as it is; ``"geppo"`` is GePPO's
+  ``2 / (M + 1)`` (M = ``replay_rollouts``), which keeps the total policy change per sample over its life in the
+  replay at PPO's, and on the zoo's entries learned no faster than PPO (zoo_screen);
+- ``advantage`` is GAE's by default (on V-trace's values), the paper's one-step advantage on request;
 - the step size is the entry's own (``lr_adaptation=None``) unless a rule is named; with ``"tv"`` or ``"kl"``,
   ``lr_bounds`` defaults to ``(lr_floor * lr, lr_ceiling * lr)`` around the entry's initial rate.
 
@@ -95,25 +96,29 @@ def from_ppo_hyperparams(
     entry: Mapping[str, Any],
     replay_rollouts: int = 3,
     minibatches: str = "fixed_count",
-    clip_scale: str | float = "geppo",
+    clip_scale: str | float = 1.0,
     lr_adaptation: str | None = None,
     lr_floor: float = 1.0,
     lr_ceiling: float = 10.0,
-    advantage: str = "paper",
+    advantage: str = "gae",
 ) -> dict[str, Any]:
     """
-    An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring).
+    An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring). The
+    defaults are what zoo_screen chose by its rule (``benchmarks/results/zoo_screen/notes.md``; zoo_confirm is
+    confirming it): 3 rollouts, PPO's minibatch count, PPO's clip range, the entry's rate and GAE's advantage.
 
     :param entry: a PPO entry in rl-zoo3's format (``hyperparams/ppo.yml``'s value for one env); not modified
     :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)
     :param minibatches: ``"fixed_count"`` (PPO's minibatches per epoch, each ``M`` times as large) or
         ``"fixed_size"`` (PPO's minibatch size)
-    :param clip_scale: ``"geppo"`` (``2 / (M + 1)``) or a positive number that multiplies PPO's clip range
+    :param clip_scale: a positive number that multiplies PPO's clip range (``1.0``: PPO's as it is), or ``"geppo"``
+        (``2 / (M + 1)``)
     :param lr_adaptation: ``None`` (the entry's rate schedule as it is), ``"tv"`` or ``"kl"``
         (:mod:`sb3_offppo.step_size`)
     :param lr_floor: with a rule, the lower bound of the adapted rate as a multiple of the entry's initial rate
     :param lr_ceiling: with a rule, the upper bound, as a multiple of the entry's initial rate
-    :param advantage: OffPolicyPPO's ``advantage`` (``"paper"`` or ``"gae"``)
+    :param advantage: OffPolicyPPO's ``advantage``: ``"gae"`` (GAE on the V-trace values, so the entry's tuned
+        ``gae_lambda`` means what it meant for PPO) or ``"paper"`` (the paper's one-step V-trace advantage)
     :return: the OffPolicyPPO entry, with ``replay_rollouts`` (the zoo integration's key) and every reuse choice
     """
     if not isinstance(entry, Mapping):

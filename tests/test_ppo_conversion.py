@@ -52,7 +52,7 @@ def build(algo: str, hyperparams: dict[str, Any], env_id: str, seed: int = 0) ->
 def test_every_ppo_setting_reaches_offppo(env_id: str) -> None:
     entry = dict(ZOO_PPO[env_id])
     ppo = build("ppo", entry, env_id)
-    off = build("offppo", from_ppo_hyperparams(entry), env_id)
+    off = build("offppo", from_ppo_hyperparams(entry, clip_scale="geppo"), env_id)
     for name in ("n_steps", "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm", "n_envs"):
         assert getattr(off, name) == getattr(ppo, name), name
     assert off.lr_schedule(1.0) == ppo.lr_schedule(1.0) and off.lr_schedule(0.3) == ppo.lr_schedule(0.3)
@@ -80,9 +80,19 @@ def test_every_ppo_setting_reaches_offppo(env_id: str) -> None:
 def test_ppo_defaults_fill_what_the_entry_leaves_out() -> None:
     converted = from_ppo_hyperparams({"normalize": True, "policy": "MlpPolicy"})  # the zoo's Ant-v4 entry, in effect
     for key, value in SB3_PPO_DEFAULTS.items():
-        expected = {"batch_size": 3 * value, "clip_range": value * 2 / 4}.get(key, value)
+        expected = {"batch_size": 3 * value}.get(key, value)  # PPO's clip range: clip_scale 1.0 by default
         assert converted[key] == pytest.approx(expected), key
     assert converted["normalize"] is True and converted["replay_rollouts"] == 3
+    # The defaults are zoo_screen's choice: 3 rollouts, PPO's minibatch count and clip range, GAE's advantage.
+    assert converted["advantage"] == "gae" and converted["lr_adaptation"] is None and converted["sampling"] == "all"
+    assert converted == from_ppo_hyperparams(
+        {"normalize": True, "policy": "MlpPolicy"},
+        replay_rollouts=3,
+        minibatches="fixed_count",
+        clip_scale=1.0,
+        lr_adaptation=None,
+        advantage="gae",
+    )
 
 
 def test_rule_arguments() -> None:
@@ -149,7 +159,7 @@ def test_zoo_integration_converts_a_from_ppo_entry(tmp_path: Path) -> None:
     assert isinstance(model, OffPolicyPPO)
     assert model.batch_size == 64 and model.buffer_size == 2 * 64 and model.ent_coef == 0.02
     assert model.n_epochs == 3 and model.gamma == 0.9  # the entry's own keys and -params override the rule
-    assert model.clip_range(1.0) == pytest.approx(0.2 * 2 / 3)
+    assert model.clip_range(1.0) == pytest.approx(0.2) and model.advantage == "gae"  # the rule's defaults
     assert saved["replay_rollouts"] == 2 and "from_ppo" not in saved
     assert model.env is not None
     model.env.close()
@@ -166,7 +176,7 @@ def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
     _, specs = load_grid(REPO / "benchmarks" / "grids" / "zoo_screen.yml", envs=["Walker2d-v4"], seeds=[0])
     by_variant = {spec.variant: spec for spec in specs}
     assert by_variant["ppo_zoo"].hyperparams == {k: v for k, v in ZOO_PPO["Walker2d-v4"].items() if k != "n_timesteps"}
-    expected = from_ppo_hyperparams(ZOO_PPO["Walker2d-v4"], replay_rollouts=3, clip_scale="geppo")
+    expected = from_ppo_hyperparams(ZOO_PPO["Walker2d-v4"], replay_rollouts=3, clip_scale="geppo", advantage="paper")
     expected.pop("n_timesteps")
     assert by_variant["offppo_zoo_geppo"].hyperparams == expected
     assert by_variant["offppo_zoo_fullclip"].hyperparams["clip_range"] == ZOO_PPO["Walker2d-v4"]["clip_range"]
