@@ -1,10 +1,10 @@
-"""zoo_screen's per-update diagnostics, per task and variant: medians over seeds 0-2 of each run's median over the
-first and the last 20% of its updates.
+"""Per-update diagnostics of a zoo grid (zoo_screen by default; zoo_confirm, zoo_screen2), per task and variant:
+medians over the seeds on disk of each run's median over the first and the last 20% of its updates.
 
-Run from the repository root: ``python benchmarks/results/zoo_screen/diagnostics.py``. Columns (updates.csv): the
-exact KL(pi_old || pi_new) of an update, the TV estimate (OffPolicyPPO only), the clip fraction, the policy's std,
-the ESS of w = pi_old/mu (OffPolicyPPO only) and the value function's explained variance. Unfinished runs are used
-as far as they go.
+Run from the repository root: ``python benchmarks/results/zoo_screen/diagnostics.py [results] [grid]``. Columns
+(updates.csv): the exact KL(pi_old || pi_new) of an update, the TV estimate (OffPolicyPPO only), the clip fraction,
+the policy's std, the ESS of w = pi_old/mu (OffPolicyPPO only), the value function's explained variance and the
+learning rate. Unfinished runs are used as far as they go (their 20% windows are of the updates so far).
 """
 
 import sys
@@ -13,8 +13,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results") / "zoo_screen"
-COLUMNS = ("kl_pi_old_pi_new", "tv", "clip_fraction", "std", "ess", "explained_variance")
+RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results") / (
+    sys.argv[2] if len(sys.argv) > 2 else "zoo_screen"
+)
+COLUMNS = ("kl_pi_old_pi_new", "tv", "clip_fraction", "std", "ess", "explained_variance", "learning_rate")
 
 
 def read_updates(run_dir: Path) -> pd.DataFrame | None:
