@@ -1,4 +1,4 @@
-# Second screen for issue 39, written on 2026-12-21 at 05:25 UTC before any of its runs, from what seed 0 of
+# Second screen for issue 39, written on 2026-12-21 at 05:13 UTC before any of its runs, from what seed 0 of
 # zoo_confirm showed (benchmarks/results/zoo_confirm/notes.md, "Seed 0: what the diagnostics say"):
 # offppo_zoo (3 rollouts, PPO's minibatch count and clip range, GAE's advantage, the zoo's rate) leads the zoo's PPO
 # early on every task, but its policy std falls two to five times as fast (at 1M: HalfCheetah 0.039 against 0.076,
