@@ -11,6 +11,7 @@ The definitions used throughout are in :data:`DEFINITIONS` (printed at the top o
 from __future__ import annotations
 
 import argparse
+import re
 import shlex
 import sys
 from collections.abc import Callable, Sequence
@@ -86,6 +87,26 @@ and anything not run says so. Definitions used throughout:
   five-evaluation average reaches it.
 - **Reference rows** of a grid with a shorter budget than the referenced runs are cut to the grid's budget.
 """
+
+
+def nest_headings(text: str, under: int) -> str:
+    """Markdown ``text`` with its headings moved below level ``under``: the shallowest becomes ``under + 1`` and the
+    others keep their depth below it (at most level 6). A grid's notes.md, whose "## x" sections would otherwise end
+    the grid's section in the report, stays inside its "### Notes". Code blocks are left as they are."""
+    lines, fenced, levels = text.splitlines(), False, []
+    headings = []
+    for i, line in enumerate(lines):
+        if line.startswith("```"):
+            fenced = not fenced
+        elif not fenced and (m := re.match(r"(#{1,6}) ", line)):
+            headings.append(i)
+            levels.append(len(m[1]))
+    if not levels:
+        return text
+    shift = under + 1 - min(levels)
+    for i, level in zip(headings, levels, strict=True):
+        lines[i] = "#" * min(6, level + shift) + lines[i][level:]
+    return "\n".join(lines)
 
 
 class ReportBuilder:
@@ -338,7 +359,7 @@ class ReportBuilder:
             lines += ["Rows `grid/variant` are another grid's runs on the same tasks, shown for comparison.", ""]
         notes = self.root / grid / "notes.md"
         if notes.exists():
-            lines += ["### Notes", "", notes.read_text(encoding="utf-8").strip(), ""]
+            lines += ["### Notes", "", nest_headings(notes.read_text(encoding="utf-8").strip(), under=3), ""]
         lines += ["### Status", ""]
         envs = list(finished)
         lines += [md_table(["variant", *envs], [[v, *(self.status_cell(grid, e, v) for e in envs)] for v in variants]), ""]

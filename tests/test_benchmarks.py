@@ -1039,3 +1039,15 @@ def test_run_rows_prints_a_finished_runs_notes_row(tmp_path: Path) -> None:
     ]
     (run_dir / "meta.json").write_text(json.dumps({"attempts": attempts}))
     assert run_row(run_dir) == "| Hopper-v4 | 3 | offppo_reuse | 31 | 37 | 60 | 813 | bbbbbbb, resumed at ccccccc from 450k |"
+
+
+def test_a_grids_notes_stay_inside_its_section_of_the_report() -> None:
+    """A notes.md's "## x" sections are nested under the report's "### Notes" (they would otherwise end the grid's
+    "## Grid" section); the shallowest heading becomes level 4, deeper ones keep their depth below it, code blocks
+    and words that start with "#" are left alone."""
+    notes = "**Lead.**\n\n## What is compared\n\ntext\n\n### Detail\n\n```\n## a comment in code\n```\n#hashtag"
+    assert report.nest_headings(notes, under=3) == (
+        "**Lead.**\n\n#### What is compared\n\ntext\n\n##### Detail\n\n```\n## a comment in code\n```\n#hashtag"
+    )
+    assert report.nest_headings("# One\n###### Deep", under=3) == "#### One\n###### Deep"  # at most level 6
+    assert report.nest_headings("no headings", under=3) == "no headings"
