@@ -4,9 +4,11 @@ per-update diagnostics by phase, and curves on a common grid."""
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -194,3 +196,18 @@ def _mean_ci(matrix: np.ndarray, reps: int) -> tuple[np.ndarray, np.ndarray, np.
             {"m": matrix}, lambda x: np.mean(x, axis=0), reps=reps, random_state=np.random.RandomState(0)
         )
     return point["m"], interval["m"][0], interval["m"][1]
+
+
+def seed_scores(results: Path, grid: str, env_id: str, variant: str, seeds: Iterable[int]) -> np.ndarray | None:
+    """The decision scripts' per-seed scores, read from the run folders: ``[seed, (mean evaluation return over all
+    evaluations, final return = mean of the last five, diverged, best evaluation)]``; ``None`` while a seed has not
+    finished (no ``done.json``)."""
+    rows = []
+    for seed in seeds:
+        run_dir = results / grid / env_id / variant / f"seed_{seed}"
+        if not (run_dir / "done.json").exists():
+            return None
+        returns = pd.read_csv(run_dir / "evals.csv")["mean_return"].to_numpy()
+        diverged = "diverged" in json.loads((run_dir / "done.json").read_text())
+        rows.append((returns.mean(), returns[-5:].mean(), float(diverged), returns.max()))
+    return np.array(rows)

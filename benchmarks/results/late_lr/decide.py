@@ -5,12 +5,13 @@ mean evaluation return (over all its evaluations) and final return (mean of its 
 the seeds, and the rule's three tests. A variant with a seed not finished yet is listed as such.
 """
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for benchmarks.stats
+from benchmarks.stats import seed_scores
 
 RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results")
 TASKS = ("Hopper-v4", "HalfCheetah-v4")
@@ -22,15 +23,8 @@ CANDIDATES = ("offppo_value_lr", "offppo_lr_floor")
 
 def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
     """``[seed, (mean evaluation, final return, diverged)]``, or ``None`` while a seed is unfinished."""
-    rows = []
-    for seed in SEEDS:
-        run_dir = RESULTS / grid / env_id / variant / f"seed_{seed}"
-        if not (run_dir / "done.json").exists():
-            return None
-        returns = pd.read_csv(run_dir / "evals.csv")["mean_return"].to_numpy()
-        diverged = "diverged" in json.loads((run_dir / "done.json").read_text())
-        rows.append((returns.mean(), returns[-5:].mean(), float(diverged)))
-    return np.array(rows)
+    scores = seed_scores(RESULTS, grid, env_id, variant, SEEDS)
+    return None if scores is None else scores[:, :3]
 
 
 def main() -> None:

@@ -8,12 +8,13 @@ it is promising if it passes on 2 of the 3 tasks; the promising one with the lar
 mean-evaluation ratios is confirmed. A variant with a seed not finished yet is listed as such.
 """
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for benchmarks.stats
+from benchmarks.stats import seed_scores
 
 RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results")
 GRID = "zoo_screen"
@@ -25,16 +26,11 @@ CANDIDATES = ("offppo_zoo_geppo", "offppo_zoo_fullclip", "offppo_zoo_gae")  # th
 
 def seed_stats(env_id: str, variant: str) -> np.ndarray | None:
     """``[seed, (mean evaluation, final return, collapsed)]``, or ``None`` while a seed is unfinished."""
-    rows = []
-    for seed in SEEDS:
-        run_dir = RESULTS / GRID / env_id / variant / f"seed_{seed}"
-        if not (run_dir / "done.json").exists():
-            return None
-        returns = pd.read_csv(run_dir / "evals.csv")["mean_return"].to_numpy()
-        diverged = "diverged" in json.loads((run_dir / "done.json").read_text())
-        final = returns[-5:].mean()
-        rows.append((returns.mean(), final, float(diverged or final < 0.5 * returns.max())))
-    return np.array(rows)
+    scores = seed_scores(RESULTS, GRID, env_id, variant, SEEDS)
+    if scores is None:
+        return None
+    collapsed = np.maximum(scores[:, 2], scores[:, 1] < 0.5 * scores[:, 3])  # diverged, or final below half the best
+    return np.column_stack([scores[:, 0], scores[:, 1], collapsed])
 
 
 def main() -> None:

@@ -1,0 +1,74 @@
+"""zoo_screen2's decision script (benchmarks/results/zoo_screen2/decide.py) on synthetic results: the references come
+from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.test_benchmarks import fake_run
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "benchmarks/results/zoo_screen2/decide.py"
+
+
+def run_script(results: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> str:
+    monkeypatch.setattr(sys, "argv", [str(SCRIPT), str(results)])
+    spec = importlib.util.spec_from_file_location("zoo_screen2_decide", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main()
+    return capsys.readouterr().out
+
+
+def write(root: Path, scale: dict[str, float], skip: tuple[str, int] | None = None) -> None:
+    """Seeds 0-2 on the three tasks, 11 evaluations 100k apart: variant v's seed k is scale[v] * (300 i + 100)."""
+    for env_id in ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4"):
+        for variant, factor in scale.items():
+            grid = "zoo_confirm" if variant in ("ppo_zoo", "offppo_zoo") else "zoo_screen2"
+            for k in range(3):
+                if skip == (variant, k):
+                    continue
+                curve = [factor * (300.0 * i + 100.0) for i in range(11)]
+                fake_run(root, grid, env_id, variant, k, curve, 100_000, done=True)
+
+
+def test_the_candidate_with_the_larger_gain_replaces_offppo_zoo(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scale = {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_klbrake": 1.3, "offppo_zoo_m2": 1.2}
+    write(tmp_path, scale)
+    out = run_script(tmp_path, monkeypatch, capsys)
+    # ppo_zoo: mean evaluation 300 * 5 + 100 = 1600, final 300 * 8 + 100 = 2500.
+    assert "| Walker2d-v4 | ppo_zoo | 1600 (1600, 1600, 1600) | 2500 (2500, 2500, 2500) |" in out
+    assert (
+        "| Walker2d-v4 | offppo_zoo_klbrake | 2080 (2080, 2080, 2080) | 3250 (3250, 3250, 3250) | +30.0% | +30.0% | yes |"
+        in out
+    )
+    assert "offppo_zoo: passes on 3 of 3 tasks, geometric mean ratio 1.100" in out
+    assert "offppo_zoo_m2: passes on 3 of 3 tasks, geometric mean ratio 1.200" in out
+    assert "replaces offppo_zoo: offppo_zoo_klbrake" in out
+
+
+def test_no_candidate_above_the_incumbent_leaves_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_klbrake": 1.1, "offppo_zoo_m2": 0.9})
+    out = run_script(tmp_path, monkeypatch, capsys)
+    assert "| Hopper-v4 | offppo_zoo_m2 | 1440 (1440, 1440, 1440) | 2250 (2250, 2250, 2250) | -10.0% | -10.0% | no |" in out
+    assert "offppo_zoo stays: no candidate qualifies" in out
+
+
+def test_a_missing_seed_decides_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write(
+        tmp_path,
+        {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_klbrake": 1.3, "offppo_zoo_m2": 1.2},
+        skip=("offppo_zoo_m2", 2),
+    )
+    out = run_script(tmp_path, monkeypatch, capsys)
+    assert "| Walker2d-v4 | offppo_zoo_m2 | not finished |" in out and "Not decided: runs missing." in out
