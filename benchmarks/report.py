@@ -93,18 +93,16 @@ def nest_headings(text: str, under: int) -> str:
     """Markdown ``text`` with its headings moved below level ``under``: the shallowest becomes ``under + 1`` and the
     others keep their depth below it (at most level 6). A grid's notes.md, whose "## x" sections would otherwise end
     the grid's section in the report, stays inside its "### Notes". Code blocks are left as they are."""
-    lines, fenced, levels = text.splitlines(), False, []
-    headings = []
+    lines, fenced, headings = text.splitlines(), False, {}  # line index -> heading level
     for i, line in enumerate(lines):
         if line.startswith("```"):
             fenced = not fenced
         elif not fenced and (m := re.match(r"(#{1,6}) ", line)):
-            headings.append(i)
-            levels.append(len(m[1]))
-    if not levels:
+            headings[i] = len(m[1])
+    if not headings:
         return text
-    shift = under + 1 - min(levels)
-    for i, level in zip(headings, levels, strict=True):
+    shift = under + 1 - min(headings.values())
+    for i, level in headings.items():
         lines[i] = "#" * min(6, level + shift) + lines[i][level:]
     return "\n".join(lines)
 

@@ -4,7 +4,6 @@ per-update diagnostics by phase, and curves on a common grid."""
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -15,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.run_data import Run
+from benchmarks.storage import read_json
 
 #: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
 THRESHOLDS: dict[str, float] = {
@@ -208,6 +208,13 @@ def seed_scores(results: Path, grid: str, env_id: str, variant: str, seeds: Iter
         if not (run_dir / "done.json").exists():
             return None
         returns = pd.read_csv(run_dir / "evals.csv")["mean_return"].to_numpy()
-        diverged = "diverged" in json.loads((run_dir / "done.json").read_text())
+        diverged = "diverged" in read_json(run_dir / "done.json")
         rows.append((returns.mean(), returns[-5:].mean(), float(diverged), returns.max()))
     return np.array(rows)
+
+
+def screen_scores(scores: np.ndarray) -> np.ndarray:
+    """The zoo screens' ``[seed, (mean evaluation, final return, collapsed)]`` from :func:`seed_scores`' rows: a run
+    collapses if it diverged or its final return is below half of its best evaluation."""
+    collapsed = np.maximum(scores[:, 2], scores[:, 1] < 0.5 * scores[:, 3])
+    return np.column_stack([scores[:, 0], scores[:, 1], collapsed])

@@ -198,7 +198,7 @@ def budget_cell(runs: Sequence[Run], axis: str, budget: float, reps: int, cpu_le
     if not runs:
         return Cell(None, "not run")
     within = [within_budget(r, axis, budget) for r in runs]
-    values = [float(r.evals["mean_return"].iloc[-1]) if v is None else v for r, v in zip(runs, within, strict=True)]
+    values = [final_return(r) if v is None else v for r, v in zip(runs, within, strict=True)]
     lower_bound = any(v is None for v in within)
     iqm, lo, hi = iqm_with_ci({"runs": np.array(values, dtype=float)[:, None]}, reps)["runs"]
     ci = f"[{lo:.0f}, {hi:.0f}]" if len(values) >= 2 else "(no CI)"

@@ -5,21 +5,20 @@ task, the finished seeds of each variant and every quantity the rule names, then
 clause whose tasks are not all finished (seeds 0-4 of both variants) reads "pending", with what the finished seeds
 say so far. The quantities are computed as the report computes them:
 
-- mean evaluation return: the mean of a run's evaluations (all 101), ``benchmarks.stats.mean_eval_return``;
+- mean evaluation return: the mean of a run's evaluations (all 101), as ``benchmarks.stats.mean_eval_return``;
 - final return: the mean of a run's last five evaluations (the rule's definition);
 - IQM and 95% stratified-bootstrap interval over seeds: ``benchmarks.stats.iqm_with_ci`` (rliable);
 - sample-efficiency ratio: ``benchmarks.efficiency`` with ppo_zoo's 1M-step final return as the target
   (``efficiency_target: zoo_confirm/ppo_zoo``);
-- the paper's threshold reached: the evaluation curve at or above it at some evaluation (Table 1's
-  ``stats.run_time_to_threshold(run, "eval")``);
-- training steps/s: ``done.json``'s ``num_timesteps / train_wall_s`` (evaluation and checkpoints excluded), the mean
-  over seeds; both variants ran two at a time on the same machine (``meta.json`` names its CPU).
+- the paper's threshold reached: the evaluation curve at or above it at some evaluation
+  (``stats.time_to_threshold``, as Table 1 reads it from the evaluations);
+- training steps/s: ``done.json``'s ``steps_per_s`` (``num_timesteps / train_wall_s``: evaluation and checkpoints
+  excluded), the mean over seeds; both variants ran two at a time on the same machine (``meta.json`` names its CPU).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for the report's own statistics
 from benchmarks import efficiency
 from benchmarks.stats import THRESHOLDS, iqm_with_ci, task_of, time_to_threshold
+from benchmarks.storage import read_json
 
 GRID = "zoo_confirm"
 TASKS = ("Swimmer-v4", "Hopper-v4", "HalfCheetah-v4", "Walker2d-v4", "Ant-v4")
@@ -45,7 +45,7 @@ def finished(results: Path, env_id: str, variant: str) -> list[dict]:
         run_dir = results / GRID / env_id / variant / f"seed_{seed}"
         if not (run_dir / "done.json").exists():
             continue
-        done = json.loads((run_dir / "done.json").read_text())
+        done = read_json(run_dir / "done.json")
         evals = pd.read_csv(run_dir / "evals.csv")
         runs.append(
             {
@@ -53,7 +53,7 @@ def finished(results: Path, env_id: str, variant: str) -> list[dict]:
                 "steps": evals["timesteps"].to_numpy(dtype=float),
                 "returns": evals["mean_return"].to_numpy(dtype=float),
                 "diverged": "diverged" in done,
-                "steps_per_s": float(done["num_timesteps"]) / float(done["train_wall_s"]),
+                "steps_per_s": float(done["steps_per_s"]),
             }
         )
     return runs

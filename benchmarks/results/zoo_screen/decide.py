@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for benchmarks.stats
-from benchmarks.stats import seed_scores
+from benchmarks.stats import screen_scores, seed_scores
 
 RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results")
 GRID = "zoo_screen"
@@ -27,10 +27,7 @@ CANDIDATES = ("offppo_zoo_geppo", "offppo_zoo_fullclip", "offppo_zoo_gae")  # th
 def seed_stats(env_id: str, variant: str) -> np.ndarray | None:
     """``[seed, (mean evaluation, final return, collapsed)]``, or ``None`` while a seed is unfinished."""
     scores = seed_scores(RESULTS, GRID, env_id, variant, SEEDS)
-    if scores is None:
-        return None
-    collapsed = np.maximum(scores[:, 2], scores[:, 1] < 0.5 * scores[:, 3])  # diverged, or final below half the best
-    return np.column_stack([scores[:, 0], scores[:, 1], collapsed])
+    return None if scores is None else screen_scores(scores)
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for benchmarks.stats
-from benchmarks.stats import seed_scores
+from benchmarks.stats import screen_scores, seed_scores
 
 RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results")
 TASKS = ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4")
@@ -29,10 +29,7 @@ CANDIDATES = (("zoo_screen2", "offppo_zoo_klbrake"), ("zoo_screen2", "offppo_zoo
 def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
     """``[seed, (mean evaluation, final return, collapsed)]``, or ``None`` while a seed is unfinished."""
     scores = seed_scores(RESULTS, grid, env_id, variant, SEEDS)
-    if scores is None:
-        return None
-    collapsed = np.maximum(scores[:, 2], scores[:, 1] < 0.5 * scores[:, 3])  # diverged, or final below half the best
-    return np.column_stack([scores[:, 0], scores[:, 1], collapsed])
+    return None if scores is None else screen_scores(scores)
 
 
 def main() -> None:
