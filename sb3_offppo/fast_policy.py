@@ -429,14 +429,14 @@ class MlpPolicyKernels:
         equals autograd's to rounding (tests/test_fast_policy.py). The value clip's gradient passes where
         ``-clip_range_vf <= V - V_old <= clip_range_vf`` (clamp's inclusive bounds)."""
         log_std = self.policy.log_std
-        obs, actions, old_log_prob, advantages, weights, returns, old_values = data
+        obs, actions, old_log_prob, advantages, weights, returns, old_values, log_std_mask = data
         with th.no_grad():
             features = self._features(obs)
             pi_inputs, mean = self._mlp_forward(self._pi_train, features)
             vf_inputs, values = self._mlp_forward(self._vf_train, features)
             values = values.flatten()
             surrogate = gaussian_surrogate(mean, log_std, actions, old_log_prob, advantages, weights, clip_range)
-            d_mean, d_log_std = gaussian_surrogate_backward(surrogate)
+            d_mean, d_log_std = gaussian_surrogate_backward(surrogate, log_std_mask=log_std_mask)
 
             if clip_range_vf is None:
                 values_clipped = values
@@ -510,7 +510,9 @@ def with_fused_adam(policy_kwargs: dict, device: th.device) -> dict:
 
 class Minibatch(NamedTuple):
     """One gradient step's samples: observations (a tensor here; a dict of them for SB3's route), actions,
-    ``log pi_old``, advantages, ``w``, value targets and the values at the start of the update."""
+    ``log pi_old``, advantages, ``w``, value targets and the values at the start of the update; with
+    ``log_std_samples="newest"``, 1 for each sample of the update's newest rollout and 0 for older ones (else
+    ``None``)."""
 
     observations: Any
     actions: th.Tensor
@@ -519,6 +521,7 @@ class Minibatch(NamedTuple):
     weights: th.Tensor
     returns: th.Tensor
     old_values: th.Tensor
+    log_std_mask: th.Tensor | None = None
 
 
 class MinibatchLosses(NamedTuple):
@@ -593,17 +596,25 @@ def _zero_like(tensor: th.Tensor) -> th.Tensor:
 
 
 def gaussian_surrogate_backward(
-    surrogate: GaussianSurrogate, grad_log_prob: th.Tensor | None = None
+    surrogate: GaussianSurrogate, grad_log_prob: th.Tensor | None = None, log_std_mask: th.Tensor | None = None
 ) -> tuple[th.Tensor, th.Tensor]:
     """``dL/dmean`` ``[n, d]`` and ``dL/dlog_std`` ``[d]`` of :func:`gaussian_surrogate`'s loss (plus
     ``grad_log_prob``, the gradient of a later term through the log-probabilities, if given)::
 
         dlog_pi/dmean = (a - mean) / std^2,   dlog_pi/dlog_std = (a - mean)^2 / std^2 - 1 (summed over samples).
-    """
+
+    With ``log_std_mask`` (``[n]``, 1 or 0 per sample: ``log_std_samples="newest"``) only the samples marked 1 reach
+    ``dL/dlog_std``, which is then the mean over them instead of over all ``n``: the loss's gradient with ``log_std``
+    detached in the other samples' log-probabilities, times ``n / (samples marked 1)`` (0 where none is marked).
+    ``dL/dmean`` is unchanged."""
     upstream = surrogate.d_log_prob if grad_log_prob is None else surrogate.d_log_prob + grad_log_prob
     upstream = upstream.unsqueeze(1)
     scaled = upstream * surrogate.difference / surrogate.variance
-    d_log_std = (scaled * surrogate.difference - upstream).sum(0)
+    per_sample = scaled * surrogate.difference - upstream
+    if log_std_mask is None:
+        return scaled, per_sample.sum(0)
+    marked = log_std_mask.sum().clamp(min=1)
+    d_log_std = (per_sample * log_std_mask.unsqueeze(1)).sum(0) * (len(log_std_mask) / marked)
     return scaled, d_log_std
 
 

@@ -81,6 +81,7 @@ class TrainingDivergedError(FloatingPointError):
 
 SAMPLING_MODES = ("stratified", "uniform", "newest_plus_uniform", "all")
 ADVANTAGE_MODES = ("paper", "gae")
+LOG_STD_SAMPLES = ("all", "newest")
 ADVANTAGE_NORMALIZATIONS = ("unweighted", "weighted")
 # Parameters added after the first release, with the value that models saved before them were trained
 # with: ``load`` gives a file without the key this value, whatever the parameter's default is now.
@@ -195,6 +196,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param log_std_change_limit: Bound on the change of the Gaussian policy's ``log_std`` parameter per update
         (:mod:`sb3_offppo.std_bound`): after every optimiser step it is projected into ``log_std_old +- limit``, so
         the std changes by at most ``exp(limit)`` per update (``None``: no bound). Box actions only.
+    :param log_std_samples: Which samples the Gaussian policy's state-independent ``log_std`` learns from: ``"all"``
+        (every sample of the update, as the mean) or ``"newest"`` (only the update's newest rollout, on which
+        ``w = 1``: its gradient is the mean over those samples, PPO's estimate on the same fresh data, while the
+        mean and the value function learn from the whole replay). Under reuse the std narrows with the age of the
+        data (grids ``narrowing_cause``, ``narrowing_age``, ``zoo_confirm``); ``"newest"`` tests that. Needs the
+        written-out route of a diagonal-Gaussian ``MlpPolicy`` (:mod:`sb3_offppo.fast_policy`).
     :param min_rollout_ess: ESS-aware staleness: an update leaves out every stored rollout whose normalised
         effective sample size of ``w = pi_old/mu`` (:func:`sb3_offppo.objective.effective_sample_size`) is below
         this level (in ``(0, 1]``; ``None``: FIFO position alone decides). The newest rollout (``w = 1``) is never
@@ -278,6 +285,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         lr_bounds: tuple[float, float] = (1e-6, 1e-2),
         lr_adaptation_scope: str = "all",
         log_std_change_limit: float | None = None,
+        log_std_samples: str = "all",
         min_rollout_ess: float | None = None,
         buffer_size: int | None = None,
         sampling: str = "all",
@@ -325,6 +333,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.target_kl = target_kl
         self._init_step_size(lr_adaptation, lr_target, lr_adaptation_factor, lr_bounds, lr_adaptation_scope)
         self._init_log_std_bound(log_std_change_limit)
+        self.log_std_samples = log_std_samples
         self.min_rollout_ess = min_rollout_ess
         self.buffer_size = buffer_size
         # What buffer_size=None means, saved with the model: a file from before 0.4 loads its 2 (LEGACY_VALUES).
@@ -371,6 +380,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             _check_float("weight_cap", self.weight_cap, 0.0, np.inf, low_open=True)
         if self.sampling not in SAMPLING_MODES:
             raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {self.sampling!r}")
+        if self.log_std_samples not in LOG_STD_SAMPLES:
+            raise ValueError(f"log_std_samples must be one of {LOG_STD_SAMPLES}, got {self.log_std_samples!r}")
         if self.advantage not in ADVANTAGE_MODES:
             raise ValueError(f"advantage must be one of {ADVANTAGE_MODES}, got {self.advantage!r}")
         if self.advantage_normalization not in ADVANTAGE_NORMALIZATIONS:
@@ -442,11 +453,25 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.policy = self.policy.to(self.device)
         self._setup_step_size()
         self._check_log_std_bound()
+        self._check_log_std_samples()
         self._maybe_recommend_cpu()
         # Schedules for policy/value clipping, as in PPO._setup_model.
         self.clip_range = FloatSchedule(self.clip_range)
         if self.clip_range_vf is not None:
             self.clip_range_vf = FloatSchedule(self.clip_range_vf)
+
+    def _check_log_std_samples(self) -> None:
+        """``log_std_samples="newest"`` is written into the Gaussian backward of sb3_offppo/fast_policy.py only:
+        raise ``ValueError`` at setup where the model would not take that route."""
+        if self.log_std_samples == "all":
+            return
+        kernels = self._fast_policy()
+        if kernels is None or not kernels.gaussian:
+            raise ValueError(
+                f"log_std_samples={self.log_std_samples!r} needs a diagonal-Gaussian MlpPolicy on Box actions "
+                f"without gSDE, on the fast route (use_fast_policy=True); {type(self.policy).__name__} with "
+                f"{type(self.policy.action_dist).__name__} does not take it: use log_std_samples='all'"
+            )
 
     def _make_replay_buffer(self) -> BehaviourReplayBuffer:
         rollouts = self._default_replay_rollouts
@@ -960,6 +985,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         entropy_in_graph = self.ent_coef != 0
         # A diagonal Gaussian MlpPolicy: the losses and their gradient with the backward written out, no autograd.
         written_out = kernels is not None and kernels.prepare_gradient_steps(parameters)
+        if self.log_std_samples != "all" and not written_out:
+            raise ValueError(
+                f"log_std_samples={self.log_std_samples!r} needs the written-out gradient route, and this update "
+                "cannot take it (a frozen parameter, a hook on the policy, or a parameter it does not write): use "
+                "log_std_samples='all'"
+            )
         # The written-out route overwrites each .grad in place, so the gradients, parameters and Adam state can be
         # views of one flat tensor each: the clip and the Adam step as a few ops instead of a few per tensor.
         flat_adam = None
@@ -975,7 +1006,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             if kernels is not None
             else self.policy.evaluate_actions
         )
-        per_sample = (
+        per_sample: tuple[th.Tensor, ...] = (
             batch.actions,
             batch.old_log_prob,
             batch.advantages,
@@ -984,12 +1015,15 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             batch.old_values,
             kl_weights,
         )
+        if self.log_std_samples == "newest":
+            # 1 on the newest rollout (age 0, w = 1), 0 on older ones: only the former reach log_std's gradient.
+            per_sample = (*per_sample, (batch.ages.reshape(n_samples) == 0).to(batch.returns.dtype))
         for epoch in range(self.n_epochs):
             # Shuffle T_{0:K} into D_{0:K} and walk it in minibatches of M. numpy's global RNG, as
             # SB3's RolloutBuffer.get, so a one-rollout replay reproduces PPO's minibatches.
             permutation = th.as_tensor(np.random.permutation(n_samples), device=self.device)
             observations = self._index_obs(batch.observations, permutation)
-            actions, old_log_prob, advantages, weights, returns, old_values, epoch_kl_weights = (
+            actions, old_log_prob, advantages, weights, returns, old_values, epoch_kl_weights, *log_std_mask = (
                 tensor[permutation] for tensor in per_sample
             )
             if self.normalize_advantage:
@@ -1001,7 +1035,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             minibatches = zip(
                 self._split_obs(observations),
                 *(th.split(tensor, self.batch_size) for tensor in (actions, old_log_prob, advantages)),
-                *(th.split(tensor, self.batch_size) for tensor in (weights, returns, old_values)),
+                *(th.split(tensor, self.batch_size) for tensor in (weights, returns, old_values, *log_std_mask)),
                 strict=True,
             )
             # The epoch's log pi, detached, in minibatch order: its statistics after the epoch.
