@@ -330,6 +330,7 @@ LATER_PINS: dict[str, Any] = {
     "lr_bounds": [1.0e-6, 1.0e-2],
     "lr_adaptation_scope": "all",
     "log_std_change_limit": None,
+    "log_std_samples": "all",
     "min_rollout_ess": None,
 }
 

@@ -160,6 +160,7 @@ def from_ppo_hyperparams(
         lr_adaptation_factor=None,
         lr_adaptation_scope="all",
         log_std_change_limit=None,
+        log_std_samples="all",
         min_rollout_ess=None,
     )
     rate = _initial_rate(result["learning_rate"])

@@ -1,5 +1,6 @@
 """zoo_screen2's decision script (benchmarks/results/zoo_screen2/decide.py) on synthetic results: the references come
-from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says."""
+from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says. Also
+zoo_screen3's (benchmarks/results/zoo_screen3/decide.py), the same rule with its one candidate."""
 
 from __future__ import annotations
 
@@ -13,11 +14,14 @@ from tests.test_benchmarks import fake_run
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks/results/zoo_screen2/decide.py"
+SCRIPT3 = REPO / "benchmarks/results/zoo_screen3/decide.py"
 
 
-def run_script(results: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> str:
-    monkeypatch.setattr(sys, "argv", [str(SCRIPT), str(results)])
-    spec = importlib.util.spec_from_file_location("zoo_screen2_decide", SCRIPT)
+def run_script(
+    results: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], script: Path = SCRIPT
+) -> str:
+    monkeypatch.setattr(sys, "argv", [str(script), str(results)])
+    spec = importlib.util.spec_from_file_location(f"{script.parent.name}_decide", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     module.main()
@@ -28,7 +32,9 @@ def write(root: Path, scale: dict[str, float], skip: tuple[str, int] | None = No
     """Seeds 0-2 on the three tasks, 11 evaluations 100k apart: variant v's seed k is scale[v] * (300 i + 100)."""
     for env_id in ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4"):
         for variant, factor in scale.items():
-            grid = "zoo_confirm" if variant in ("ppo_zoo", "offppo_zoo") else "zoo_screen2"
+            grid = {"ppo_zoo": "zoo_confirm", "offppo_zoo": "zoo_confirm", "offppo_zoo_newstd": "zoo_screen3"}.get(
+                variant, "zoo_screen2"
+            )
             for k in range(3):
                 if skip == (variant, k):
                     continue
@@ -72,3 +78,28 @@ def test_a_missing_seed_decides_nothing(
     )
     out = run_script(tmp_path, monkeypatch, capsys)
     assert "| Walker2d-v4 | offppo_zoo_m2 | not finished |" in out and "Not decided: runs missing." in out
+
+
+def test_zoo_screen3_decides_its_one_candidate_by_the_same_rule(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_newstd": 1.25})
+    out = run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
+    assert "offppo_zoo_klbrake" not in out and "offppo_zoo_m2" not in out
+    assert (
+        "| HalfCheetah-v4 | offppo_zoo_newstd | 2000 (2000, 2000, 2000) | 3125 (3125, 3125, 3125) | +25.0% | +25.0% | yes |"
+        in out
+    )
+    assert "offppo_zoo_newstd: passes on 3 of 3 tasks, geometric mean ratio 1.250" in out
+    assert "replaces offppo_zoo: offppo_zoo_newstd" in out
+
+
+def test_zoo_screen3_below_the_incumbent_leaves_it_and_waits_for_missing_seeds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.1})
+    assert "offppo_zoo stays: no candidate qualifies" in run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
+    other = tmp_path / "missing"
+    write(other, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.3}, skip=("offppo_zoo_newstd", 1))
+    out = run_script(other, monkeypatch, capsys, SCRIPT3)
+    assert "| Walker2d-v4 | offppo_zoo_newstd | not finished |" in out and "Not decided: runs missing." in out

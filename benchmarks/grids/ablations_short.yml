@@ -19,7 +19,7 @@ variants:
   offppo_base:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: &base {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: &base {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   offppo_replay1:
     algo: offppo
     hyperparams: offppo_paper

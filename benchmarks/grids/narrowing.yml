@@ -36,7 +36,7 @@ variants:
     algo: offppo
     hyperparams: offppo_paper
     # Pinned as in main.yml, so a later change of a default cannot mix into these runs.
-    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   offppo_no_adv_norm:
     algo: offppo
     hyperparams: offppo_paper
@@ -44,7 +44,7 @@ variants:
   offppo_weighted_norm:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: {<<: *default, advantage_normalization: weighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {<<: *default, advantage_normalization: weighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   ppo:
     algo: ppo
   ppo_no_adv_norm:

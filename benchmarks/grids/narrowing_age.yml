@@ -31,4 +31,4 @@ variants:
     algo: offppo
     hyperparams: offppo_paper
     # Pinned as in main.yml, so a later change of a default cannot mix into these runs.
-    overrides: {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {replay_rollouts: 4, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}

@@ -29,7 +29,7 @@ variants:
   offppo_all_replay2:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: &all {replay_rollouts: 2, sampling: all, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: &all {replay_rollouts: 2, sampling: all, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   offppo_all_replay4_kl002:
     algo: offppo
     hyperparams: offppo_paper

@@ -50,7 +50,7 @@ variants:
   offppo_geppo_tv:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], lr_adaptation_scope: all, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {n_steps: 512, batch_size: 48, replay_rollouts: 3, sampling: all, segment_length: null, clip_range: 0.1, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: tv, lr_target: null, lr_adaptation_factor: null, lr_bounds: [1.0e-6, 1.0e-2], lr_adaptation_scope: all, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   ppo_matched:
     algo: ppo_adaptive
     hyperparams: ppo

@@ -23,4 +23,4 @@ variants:
   offppo_as_ppo:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: {replay_rollouts: 1, sampling: uniform, segment_length: null, advantage: gae, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {replay_rollouts: 1, sampling: uniform, segment_length: null, advantage: gae, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}

@@ -29,7 +29,7 @@ variants:
   offppo_wcap2:
     algo: offppo
     hyperparams: offppo_paper
-    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: 2.0, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: &default {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: 2.0, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   offppo_wcap10:
     algo: offppo
     hyperparams: offppo_paper

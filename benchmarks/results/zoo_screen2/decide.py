@@ -32,7 +32,9 @@ def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
     return None if scores is None else screen_scores(scores)
 
 
-def main() -> None:
+def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> None:
+    """The rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs); zoo_screen3's decide.py calls
+    it with its own candidate."""
     print(
         "| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs ppo_zoo | final vs ppo_zoo | passes |"
     )
@@ -40,7 +42,7 @@ def main() -> None:
     verdicts: dict[str, list[tuple[bool, float]]] = {}
     for env_id in TASKS:
         reference = seed_stats(REFERENCE[0], env_id, REFERENCE[1])
-        for grid, variant in (REFERENCE, INCUMBENT, *CANDIDATES):
+        for grid, variant in (REFERENCE, INCUMBENT, *candidates):
             stats = seed_stats(grid, env_id, variant)
             if stats is None:
                 print(f"| {env_id} | {variant} | not finished | | | | |")
@@ -59,7 +61,7 @@ def main() -> None:
                 + " |"
             )
     print()
-    names = [INCUMBENT[1]] + [v for _, v in CANDIDATES]
+    names = [INCUMBENT[1]] + [v for _, v in candidates]
     if any(len(verdicts.get(v, [])) < len(TASKS) for v in names):
         print("Not decided: runs missing.")
         return
@@ -67,7 +69,7 @@ def main() -> None:
     geo = {v: float(np.exp(np.mean(np.log([r for _, r in verdicts[v]])))) for v in names}
     for v in names:
         print(f"{v}: passes on {passes[v]} of {len(TASKS)} tasks, geometric mean ratio {geo[v]:.3f}")
-    qualify = [v for _, v in CANDIDATES if passes[v] >= 2 and passes[v] >= passes[INCUMBENT[1]] and geo[v] > geo[INCUMBENT[1]]]
+    qualify = [v for _, v in candidates if passes[v] >= 2 and passes[v] >= passes[INCUMBENT[1]] and geo[v] > geo[INCUMBENT[1]]]
     if qualify:
         print(f"replaces offppo_zoo: {max(qualify, key=geo.__getitem__)}")
     else:
