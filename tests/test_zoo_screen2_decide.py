@@ -28,10 +28,22 @@ def run_script(
     return capsys.readouterr().out
 
 
-def write(root: Path, scale: dict[str, float], skip: tuple[str, int] | None = None) -> None:
-    """Seeds 0-2 on the three tasks, 11 evaluations 100k apart: variant v's seed k is scale[v] * (300 i + 100)."""
-    for env_id in ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4"):
+TASKS3 = ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4")
+TASKS5 = (*TASKS3, "Ant-v4", "Swimmer-v4")
+
+
+def write(
+    root: Path,
+    scale: dict[str, float],
+    skip: tuple[str, int] | None = None,
+    envs: tuple[str, ...] = TASKS3,
+    task_scale: dict[tuple[str, str], float] | None = None,
+) -> None:
+    """Seeds 0-2 on ``envs``, 11 evaluations 100k apart: variant v's seed k is scale[v] * (300 i + 100), times
+    ``task_scale[(env, v)]`` where given."""
+    for env_id in envs:
         for variant, factor in scale.items():
+            factor *= (task_scale or {}).get((env_id, variant), 1.0)
             grid = {"ppo_zoo": "zoo_confirm", "offppo_zoo": "zoo_confirm", "offppo_zoo_newstd": "zoo_screen3"}.get(
                 variant, "zoo_screen2"
             )
@@ -80,10 +92,10 @@ def test_a_missing_seed_decides_nothing(
     assert "| Walker2d-v4 | offppo_zoo_m2 | not finished |" in out and "Not decided: runs missing." in out
 
 
-def test_zoo_screen3_decides_its_one_candidate_by_the_same_rule(
+def test_zoo_screen3_decides_its_one_candidate_by_the_same_rule_and_the_amendment(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_newstd": 1.25})
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_newstd": 1.25}, envs=TASKS5)
     out = run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
     assert "offppo_zoo_klbrake" not in out and "offppo_zoo_m2" not in out
     assert (
@@ -91,15 +103,35 @@ def test_zoo_screen3_decides_its_one_candidate_by_the_same_rule(
         in out
     )
     assert "offppo_zoo_newstd: passes on 3 of 3 tasks, geometric mean ratio 1.250" in out
-    assert "replaces offppo_zoo: offppo_zoo_newstd" in out
+    # 1.25 / 1.1 - 1 = +13.6% against offppo_zoo on the amendment's tasks.
+    assert "| Ant-v4 | offppo_zoo_newstd | 2000 (2000, 2000, 2000) | 3125 (3125, 3125, 3125) | +13.6% | 0 |" in out
+    assert "Ant-v4 and Swimmer-v4 clause (no collapse, mean evaluation above offppo_zoo's on both): holds" in out
+    assert "zoo_screen3: offppo_zoo_newstd replaces offppo_zoo" in out
+
+
+def test_zoo_screen3_amendment_can_only_make_the_rule_stricter(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The candidate qualifies on the three tasks, but on Swimmer its mean evaluation is below offppo_zoo's."""
+    write(
+        tmp_path,
+        {"ppo_zoo": 1.0, "offppo_zoo": 1.1, "offppo_zoo_newstd": 1.25},
+        envs=TASKS5,
+        task_scale={("Swimmer-v4", "offppo_zoo_newstd"): 0.8},
+    )
+    out = run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
+    assert "replaces offppo_zoo: offppo_zoo_newstd" in out  # zoo_screen2's 3-task verdict
+    assert "clause (no collapse, mean evaluation above offppo_zoo's on both): fails" in out
+    assert "zoo_screen3: offppo_zoo stays" in out
 
 
 def test_zoo_screen3_below_the_incumbent_leaves_it_and_waits_for_missing_seeds(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.1})
-    assert "offppo_zoo stays: no candidate qualifies" in run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.1}, envs=TASKS5)
+    assert "zoo_screen3: offppo_zoo stays" in run_script(tmp_path, monkeypatch, capsys, SCRIPT3)
     other = tmp_path / "missing"
-    write(other, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.3}, skip=("offppo_zoo_newstd", 1))
+    write(other, {"ppo_zoo": 1.0, "offppo_zoo": 1.2, "offppo_zoo_newstd": 1.3}, envs=TASKS5, skip=("offppo_zoo_newstd", 1))
     out = run_script(other, monkeypatch, capsys, SCRIPT3)
     assert "| Walker2d-v4 | offppo_zoo_newstd | not finished |" in out and "Not decided: runs missing." in out
+    assert "| Ant-v4 | offppo_zoo_newstd | not finished |" in out and "zoo_screen3: not decided, runs missing." in out

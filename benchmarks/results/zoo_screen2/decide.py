@@ -32,9 +32,9 @@ def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
     return None if scores is None else screen_scores(scores)
 
 
-def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> None:
-    """The rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs); zoo_screen3's decide.py calls
-    it with its own candidate."""
+def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> list[str] | None:
+    """Print the rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs); return the candidates that
+    qualify (``None`` while runs are missing). zoo_screen3's decide.py calls it with its own candidate."""
     print(
         "| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs ppo_zoo | final vs ppo_zoo | passes |"
     )
@@ -64,7 +64,7 @@ def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> None:
     names = [INCUMBENT[1]] + [v for _, v in candidates]
     if any(len(verdicts.get(v, [])) < len(TASKS) for v in names):
         print("Not decided: runs missing.")
-        return
+        return None
     passes = {v: sum(ok for ok, _ in verdicts[v]) for v in names}
     geo = {v: float(np.exp(np.mean(np.log([r for _, r in verdicts[v]])))) for v in names}
     for v in names:
@@ -74,6 +74,7 @@ def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> None:
         print(f"replaces offppo_zoo: {max(qualify, key=geo.__getitem__)}")
     else:
         print("offppo_zoo stays: no candidate qualifies")
+    return qualify
 
 
 if __name__ == "__main__":

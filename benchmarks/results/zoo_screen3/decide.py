@@ -1,26 +1,79 @@
 """zoo_screen3's decision rule (benchmarks/grids/zoo_screen3.yml), over seeds 0-2 at 1M steps.
 
-Run from the repository root: ``python benchmarks/results/zoo_screen3/decide.py [results]``. The rule is
-zoo_screen2's with this grid's one candidate (``offppo_zoo_newstd``), so this runs zoo_screen2's ``decide.main``
-with it: the references are zoo_confirm's ``ppo_zoo`` and ``offppo_zoo`` (seeds 0-2), a candidate passes on a task
-if no seed collapses, its seed-mean mean evaluation is above ppo_zoo's and its seed-mean final at most 5% below,
-and it replaces offppo_zoo if it passes on at least 2 of the 3 tasks, on at least as many as offppo_zoo, with a
-larger geometric mean of the mean-evaluation ratios. Nothing is decided while a seed is unfinished.
+Run from the repository root: ``python benchmarks/results/zoo_screen3/decide.py [results]``.
+
+- On Walker2d, Hopper and HalfCheetah the rule is zoo_screen2's with this grid's one candidate
+  (``offppo_zoo_newstd``), so this runs zoo_screen2's ``decide.main`` with it: the references are zoo_confirm's
+  ``ppo_zoo`` and ``offppo_zoo`` (seeds 0-2), a candidate passes on a task if no seed collapses, its seed-mean mean
+  evaluation is above ppo_zoo's and its seed-mean final at most 5% below, and it qualifies if it passes on at least
+  2 of the 3 tasks, on at least as many as offppo_zoo, with a larger geometric mean of the mean-evaluation ratios.
+- The amendment (07:45, before any Ant or Swimmer run) adds: on Ant-v4 and on Swimmer-v4 no seed of the candidate
+  collapses and its seed-mean mean evaluation is above offppo_zoo's.
+
+It replaces offppo_zoo only if both hold. Nothing is decided while a seed is unfinished.
 """
 
 import importlib.util
 from pathlib import Path
 
-CANDIDATES = (("zoo_screen3", "offppo_zoo_newstd"),)
+CANDIDATE = ("zoo_screen3", "offppo_zoo_newstd")
+AMENDED_TASKS = ("Ant-v4", "Swimmer-v4")
 
 
-def main() -> None:
+def load_screen2():
     script = Path(__file__).resolve().parents[1] / "zoo_screen2" / "decide.py"
     spec = importlib.util.spec_from_file_location("zoo_screen2_decide", script)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)  # reads the results folder from sys.argv, as run directly
-    module.main(CANDIDATES)
+    return module
+
+
+def amended_clause(screen2) -> bool | None:
+    """Print the Ant/Swimmer table; ``True``/``False`` for the clause, ``None`` while a run is missing."""
+    print()
+    print("| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs offppo_zoo | collapsed seeds |")
+    print("|---|---|---|---|---|---|")
+    verdicts: list[bool] = []
+    missing = False
+    for env_id in AMENDED_TASKS:
+        incumbent = screen2.seed_stats(screen2.INCUMBENT[0], env_id, screen2.INCUMBENT[1])
+        for grid, variant in (screen2.REFERENCE, screen2.INCUMBENT, CANDIDATE):
+            stats = screen2.seed_stats(grid, env_id, variant)
+            if stats is None:
+                print(f"| {env_id} | {variant} | not finished | | | |")
+                missing = True
+                continue
+            per_seed = [", ".join(f"{x:.0f}" for x in stats[:, i]) for i in (0, 1)]
+            mean, final = stats[:, 0].mean(), stats[:, 1].mean()
+            versus = ""
+            if variant == CANDIDATE[1] and incumbent is not None:
+                versus = f"{mean / incumbent[:, 0].mean() - 1:+.1%}"
+                verdicts.append(bool(stats[:, 2].sum() == 0 and mean > incumbent[:, 0].mean()))
+            print(
+                f"| {env_id} | {variant} | {mean:.0f} ({per_seed[0]}) | {final:.0f} ({per_seed[1]}) | {versus} | "
+                f"{int(stats[:, 2].sum())} |"
+            )
+    print()
+    if missing:
+        print("Ant-v4 and Swimmer-v4 clause: not decided, runs missing.")
+        return None
+    holds = all(verdicts)
+    verdict = "holds" if holds else "fails"
+    print(f"Ant-v4 and Swimmer-v4 clause (no collapse, mean evaluation above offppo_zoo's on both): {verdict}")
+    return holds
+
+
+def main() -> None:
+    screen2 = load_screen2()
+    qualify = screen2.main((CANDIDATE,))
+    extra = amended_clause(screen2)
+    if qualify is None or extra is None:
+        print("zoo_screen3: not decided, runs missing.")
+    elif qualify and extra:
+        print(f"zoo_screen3: {CANDIDATE[1]} replaces offppo_zoo")
+    else:
+        print("zoo_screen3: offppo_zoo stays")
 
 
 if __name__ == "__main__":
