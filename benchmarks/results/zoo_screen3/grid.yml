@@ -32,16 +32,24 @@
 #   the diagnostics again.
 # - Reported beside the rule: the last 20%'s policy std, exact KL, TV, ESS and learning rate of each variant.
 # - Three seeds only rank; zoo_confirm decides.
+#
+# Amended at 07:45 UTC on 2026-12-21, before any Ant-v4 or Swimmer-v4 run, with Walker2d seed 0 and Hopper seed 0 in
+# (the 3-task clauses above are unchanged): Ant-v4 and Swimmer-v4 join, seeds 0-2, because zoo_confirm's seed 0 fails
+# worst there and through the same std collapse (offppo_zoo's last-20% std 0.024 on both, against ppo_zoo's 0.083 and
+# 0.30; on Ant the KL per update 2.8 and the ESS 0.003), and a candidate that wins only on the other three still fails
+# zoo_confirm's rule. The amendment can only make the rule stricter: the candidate replaces offppo_zoo only if, in
+# addition to the above, on Ant-v4 and on Swimmer-v4 no seed collapses and its seed-mean "mean eval" is above
+# offppo_zoo's (zoo_confirm, seeds 0-2). The prediction on the std extends to both.
 #   python -m benchmarks.runner benchmarks/grids/zoo_screen3.yml --jobs 2
 #   python benchmarks/results/zoo_screen3/decide.py
 name: zoo_screen3
 paper_table: false
 description: >-
-  Walker2d-v4, Hopper-v4 and HalfCheetah-v4 at 1M steps, seeds 0-2: offppo_zoo (zoo_confirm's) with the policy's
-  log_std learning from the newest rollout only (offppo_zoo_newstd); the references are zoo_confirm's ppo_zoo and
-  offppo_zoo runs.
+  Walker2d-v4, Hopper-v4 and HalfCheetah-v4 at 1M steps, seeds 0-2 (and, from the amendment, Ant-v4 and Swimmer-v4):
+  offppo_zoo (zoo_confirm's) with the policy's log_std learning from the newest rollout only (offppo_zoo_newstd);
+  the references are zoo_confirm's ppo_zoo and offppo_zoo runs.
 hyperparams_dir: rl_zoo3
-envs: [Walker2d-v4, Hopper-v4, HalfCheetah-v4]
+envs: [Walker2d-v4, Hopper-v4, HalfCheetah-v4, Ant-v4, Swimmer-v4]
 seeds: [0, 1, 2]
 n_timesteps: 1000000
 eval_freq: 10000
