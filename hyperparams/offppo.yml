@@ -50,6 +50,7 @@ Hopper-v4: &mujoco-reuse
   lr_bounds: [!!float 1e-6, !!float 1e-2]
   lr_adaptation_scope: 'all'
   log_std_change_limit: null
+  log_std_samples: 'all'
   min_rollout_ess: null
 
 Swimmer-v4:

@@ -76,5 +76,6 @@ def reuse_settings(n_envs: int = 1) -> dict[str, Any]:
         lr_bounds=(1e-6, 1e-2),
         lr_adaptation_scope="all",
         log_std_change_limit=None,
+        log_std_samples="all",
         min_rollout_ess=None,
     )

@@ -44,6 +44,7 @@ STRING_KEYS = {
     "advantage_normalization",
     "lr_adaptation",
     "lr_adaptation_scope",
+    "log_std_samples",
     "ent_coef",
     "normalize",
 }
@@ -205,6 +206,7 @@ CONFIG_ATTRIBUTES = (
     "lr_bounds",
     "lr_adaptation_scope",
     "log_std_change_limit",
+    "log_std_samples",
     "min_rollout_ess",
     "rho_bar",
     "c_bar",
