@@ -67,6 +67,7 @@ PPO_DEFAULTED_KEYS = (
 )
 MINIBATCH_RULES = ("fixed_count", "fixed_size")
 CLIP_SCALES = ("geppo",)
+EPOCH_RULES = ("per_update", "per_sample")
 
 
 def ppo_defaults() -> dict[str, Any]:
@@ -101,6 +102,7 @@ def from_ppo_hyperparams(
     lr_floor: float = 1.0,
     lr_ceiling: float = 10.0,
     advantage: str = "gae",
+    epochs: str = "per_update",
 ) -> dict[str, Any]:
     """
     An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring). The
@@ -119,6 +121,9 @@ def from_ppo_hyperparams(
     :param lr_ceiling: with a rule, the upper bound, as a multiple of the entry's initial rate
     :param advantage: OffPolicyPPO's ``advantage``: ``"gae"`` (GAE on the V-trace values, so the entry's tuned
         ``gae_lambda`` means what it meant for PPO) or ``"paper"`` (the paper's one-step V-trace advantage)
+    :param epochs: ``"per_update"`` (PPO's ``n_epochs`` in every update, so a sample, in ``M`` updates, gets ``M``
+        times PPO's passes) or ``"per_sample"`` (``max(1, round(n_epochs / M))`` per update: about PPO's passes per
+        sample over its stay in the replay, and ``M`` times fewer gradient steps per update with ``"fixed_count"``)
     :return: the OffPolicyPPO entry, with ``replay_rollouts`` (the zoo integration's key) and every reuse choice
     """
     if not isinstance(entry, Mapping):
@@ -135,6 +140,8 @@ def from_ppo_hyperparams(
         raise ValueError(f"clip_scale must be 'geppo' or a positive number, got {clip_scale!r}")
     else:
         clip_factor = float(clip_scale)
+    if epochs not in EPOCH_RULES:
+        raise ValueError(f"epochs must be one of {EPOCH_RULES}, got {epochs!r}")
     if lr_adaptation not in (None, "tv", "kl"):
         raise ValueError(f"lr_adaptation must be None, 'tv' or 'kl', got {lr_adaptation!r}")
     if not (0 < lr_floor <= lr_ceiling) or not math.isfinite(lr_ceiling):
@@ -147,6 +154,8 @@ def from_ppo_hyperparams(
         result.setdefault(key, default)
     if minibatches == "fixed_count":
         result["batch_size"] = int(result["batch_size"]) * replay_rollouts
+    if epochs == "per_sample":
+        result["n_epochs"] = max(1, round(int(result["n_epochs"]) / replay_rollouts))
     result["clip_range"] = _scale_schedule(result["clip_range"], clip_factor, "clip_range")
     result.update(
         replay_rollouts=replay_rollouts,

@@ -95,6 +95,17 @@ def test_ppo_defaults_fill_what_the_entry_leaves_out() -> None:
     )
 
 
+@pytest.mark.parametrize(("n_epochs", "rollouts", "expected"), [(20, 3, 7), (5, 3, 2), (10, 3, 3), (10, 4, 2), (1, 3, 1)])
+def test_epochs_per_sample_keeps_about_ppos_passes_per_sample(n_epochs: int, rollouts: int, expected: int) -> None:
+    entry = {"n_steps": 256, "batch_size": 32, "n_epochs": n_epochs}
+    converted = from_ppo_hyperparams(entry, replay_rollouts=rollouts, epochs="per_sample")
+    assert converted["n_epochs"] == expected  # round(n_epochs / M), at least 1
+    assert converted["batch_size"] == 32 * rollouts  # the minibatch rule is independent of it
+    assert from_ppo_hyperparams(entry, replay_rollouts=rollouts)["n_epochs"] == n_epochs  # "per_update": PPO's
+    # Without n_epochs in the entry, SB3 PPO's default 10 is the one divided.
+    assert from_ppo_hyperparams({"n_steps": 64}, replay_rollouts=3, epochs="per_sample")["n_epochs"] == 3
+
+
 def test_rule_arguments() -> None:
     entry = {"n_steps": 256, "batch_size": 32, "clip_range": "lin_0.3", "learning_rate": "lin_1e-4", "ent_coef": 0.01}
     five = from_ppo_hyperparams(entry, replay_rollouts=5, minibatches="fixed_size", clip_scale="geppo")
@@ -116,6 +127,7 @@ def test_rule_arguments() -> None:
         ({"clip_scale": -1.0}, "clip_scale"),
         ({"lr_adaptation": "adam"}, "lr_adaptation"),
         ({"lr_floor": 2.0, "lr_ceiling": 1.0}, "lr_floor"),
+        ({"epochs": "fixed"}, "epochs"),
     ],
 )
 def test_bad_arguments_name_the_parameter(kwargs: dict[str, Any], name: str) -> None:

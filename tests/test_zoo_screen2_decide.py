@@ -15,6 +15,7 @@ from tests.test_benchmarks import fake_run
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks/results/zoo_screen2/decide.py"
 SCRIPT3 = REPO / "benchmarks/results/zoo_screen3/decide.py"
+SCRIPT4 = REPO / "benchmarks/results/zoo_screen4/decide.py"
 
 
 def run_script(
@@ -44,9 +45,12 @@ def write(
     for env_id in envs:
         for variant, factor in scale.items():
             factor *= (task_scale or {}).get((env_id, variant), 1.0)
-            grid = {"ppo_zoo": "zoo_confirm", "offppo_zoo": "zoo_confirm", "offppo_zoo_newstd": "zoo_screen3"}.get(
-                variant, "zoo_screen2"
-            )
+            grid = {
+                "ppo_zoo": "zoo_confirm",
+                "offppo_zoo": "zoo_confirm",
+                "offppo_zoo_newstd": "zoo_screen3",
+                "offppo_zoo_passes": "zoo_screen4",
+            }.get(variant, "zoo_screen2")
             for k in range(3):
                 if skip == (variant, k):
                     continue
@@ -135,3 +139,20 @@ def test_zoo_screen3_below_the_incumbent_leaves_it_and_waits_for_missing_seeds(
     out = run_script(other, monkeypatch, capsys, SCRIPT3)
     assert "| Walker2d-v4 | offppo_zoo_newstd | not finished |" in out and "Not decided: runs missing." in out
     assert "| Ant-v4 | offppo_zoo_newstd | not finished |" in out and "zoo_screen3: not decided, runs missing." in out
+
+
+def test_zoo_screen4_needs_three_of_five_tasks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Above ppo_zoo on Walker2d and Hopper only (below on the other three): 2 of 5 is not enough; with HalfCheetah
+    too, 3 of 5 and a larger geometric mean than offppo_zoo's (which passes nowhere) replace it."""
+    below = {(env, "offppo_zoo_passes"): 0.5 for env in ("HalfCheetah-v4", "Ant-v4", "Swimmer-v4")}
+    write(tmp_path, {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_passes": 1.2}, envs=TASKS5, task_scale=below)
+    out = run_script(tmp_path, monkeypatch, capsys, SCRIPT4)
+    assert "offppo_zoo_passes: passes on 2 of 5 tasks" in out and "offppo_zoo stays: no candidate qualifies" in out
+    del below[("HalfCheetah-v4", "offppo_zoo_passes")]
+    other = tmp_path / "three"
+    write(other, {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_passes": 1.2}, envs=TASKS5, task_scale=below)
+    out = run_script(other, monkeypatch, capsys, SCRIPT4)
+    assert "| Swimmer-v4 | offppo_zoo_passes | 960 (960, 960, 960) | 1500 (1500, 1500, 1500) | -40.0% | -40.0% | no |" in out
+    assert "offppo_zoo_passes: passes on 3 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_passes" in out

@@ -32,15 +32,18 @@ def seed_stats(grid: str, env_id: str, variant: str) -> np.ndarray | None:
     return None if scores is None else screen_scores(scores)
 
 
-def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> list[str] | None:
-    """Print the rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs); return the candidates that
-    qualify (``None`` while runs are missing). zoo_screen3's decide.py calls it with its own candidate."""
+def main(
+    candidates: tuple[tuple[str, str], ...] = CANDIDATES, tasks: tuple[str, ...] = TASKS, min_passes: int = 2
+) -> list[str] | None:
+    """Print the rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs) on ``tasks``; return the
+    candidates that qualify, passing on at least ``min_passes`` tasks (``None`` while runs are missing).
+    zoo_screen3's and zoo_screen4's decide.py call it with their own candidate (zoo_screen4 on five tasks)."""
     print(
         "| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs ppo_zoo | final vs ppo_zoo | passes |"
     )
     print("|---|---|---|---|---|---|---|")
     verdicts: dict[str, list[tuple[bool, float]]] = {}
-    for env_id in TASKS:
+    for env_id in tasks:
         reference = seed_stats(REFERENCE[0], env_id, REFERENCE[1])
         for grid, variant in (REFERENCE, INCUMBENT, *candidates):
             stats = seed_stats(grid, env_id, variant)
@@ -62,14 +65,18 @@ def main(candidates: tuple[tuple[str, str], ...] = CANDIDATES) -> list[str] | No
             )
     print()
     names = [INCUMBENT[1]] + [v for _, v in candidates]
-    if any(len(verdicts.get(v, [])) < len(TASKS) for v in names):
+    if any(len(verdicts.get(v, [])) < len(tasks) for v in names):
         print("Not decided: runs missing.")
         return None
     passes = {v: sum(ok for ok, _ in verdicts[v]) for v in names}
     geo = {v: float(np.exp(np.mean(np.log([r for _, r in verdicts[v]])))) for v in names}
     for v in names:
-        print(f"{v}: passes on {passes[v]} of {len(TASKS)} tasks, geometric mean ratio {geo[v]:.3f}")
-    qualify = [v for _, v in candidates if passes[v] >= 2 and passes[v] >= passes[INCUMBENT[1]] and geo[v] > geo[INCUMBENT[1]]]
+        print(f"{v}: passes on {passes[v]} of {len(tasks)} tasks, geometric mean ratio {geo[v]:.3f}")
+    qualify = [
+        v
+        for _, v in candidates
+        if passes[v] >= min_passes and passes[v] >= passes[INCUMBENT[1]] and geo[v] > geo[INCUMBENT[1]]
+    ]
     if qualify:
         print(f"replaces offppo_zoo: {max(qualify, key=geo.__getitem__)}")
     else:
