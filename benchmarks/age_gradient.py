@@ -38,8 +38,8 @@ def age_gradients(model: Any) -> list[dict[str, float]]:
         batch = model._recompute_targets(model._sample_update_data())
         n = batch.returns.shape[0]
         ages = batch.ages.reshape(n).long()
-        distribution = model.policy.get_distribution(batch.observations).distribution
-        z2 = ((batch.actions - distribution.loc) / distribution.scale) ** 2
+        pi_old = batch.old_distribution  # the policy as the update starts, computed with the targets
+        z2 = ((batch.actions - pi_old.loc) / pi_old.scale) ** 2
         advantages = batch.advantages
         normalised = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
         per_sample = -(batch.weights * normalised).unsqueeze(1) * (z2 - 1) / n  # d_i, [n, d]

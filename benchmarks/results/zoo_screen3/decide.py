@@ -2,8 +2,8 @@
 
 Run from the repository root: ``python benchmarks/results/zoo_screen3/decide.py [results]``.
 
-- On Walker2d, Hopper and HalfCheetah the rule is zoo_screen2's with this grid's one candidate
-  (``offppo_zoo_newstd``), so this runs zoo_screen2's ``decide.main`` with it: the references are zoo_confirm's
+- On Walker2d, Hopper and HalfCheetah the rule is zoo_screen2's (:mod:`benchmarks.screen_rule`) with this grid's
+  one candidate (``offppo_zoo_newstd``): the references are zoo_confirm's
   ``ppo_zoo`` and ``offppo_zoo`` (seeds 0-2), a candidate passes on a task if no seed collapses, its seed-mean mean
   evaluation is above ppo_zoo's and its seed-mean final at most 5% below, and it qualifies if it passes on at least
   2 of the 3 tasks, on at least as many as offppo_zoo, with a larger geometric mean of the mean-evaluation ratios.
@@ -13,23 +13,19 @@ Run from the repository root: ``python benchmarks/results/zoo_screen3/decide.py 
 It replaces offppo_zoo only if both hold. Nothing is decided while a seed is unfinished.
 """
 
-import importlib.util
+import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for benchmarks.screen_rule
+from benchmarks.screen_rule import INCUMBENT, REFERENCE, decide, seed_stats
+
+RESULTS = Path(sys.argv[1] if len(sys.argv) > 1 else "benchmarks/results")
+TASKS = ("Walker2d-v4", "Hopper-v4", "HalfCheetah-v4")
 CANDIDATE = ("zoo_screen3", "offppo_zoo_newstd")
 AMENDED_TASKS = ("Ant-v4", "Swimmer-v4")
 
 
-def load_screen2():
-    script = Path(__file__).resolve().parents[1] / "zoo_screen2" / "decide.py"
-    spec = importlib.util.spec_from_file_location("zoo_screen2_decide", script)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)  # reads the results folder from sys.argv, as run directly
-    return module
-
-
-def amended_clause(screen2) -> bool | None:
+def amended_clause() -> bool | None:
     """Print the Ant/Swimmer table; ``True``/``False`` for the clause, ``None`` while a run is missing."""
     print()
     print("| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs offppo_zoo | collapsed seeds |")
@@ -37,9 +33,9 @@ def amended_clause(screen2) -> bool | None:
     verdicts: list[bool] = []
     missing = False
     for env_id in AMENDED_TASKS:
-        incumbent = screen2.seed_stats(screen2.INCUMBENT[0], env_id, screen2.INCUMBENT[1])
-        for grid, variant in (screen2.REFERENCE, screen2.INCUMBENT, CANDIDATE):
-            stats = screen2.seed_stats(grid, env_id, variant)
+        incumbent = seed_stats(RESULTS, INCUMBENT[0], env_id, INCUMBENT[1])
+        for grid, variant in (REFERENCE, INCUMBENT, CANDIDATE):
+            stats = seed_stats(RESULTS, grid, env_id, variant)
             if stats is None:
                 print(f"| {env_id} | {variant} | not finished | | | |")
                 missing = True
@@ -65,9 +61,8 @@ def amended_clause(screen2) -> bool | None:
 
 
 def main() -> None:
-    screen2 = load_screen2()
-    qualify = screen2.main((CANDIDATE,))
-    extra = amended_clause(screen2)
+    qualify = decide(RESULTS, (CANDIDATE,), TASKS, min_passes=2)
+    extra = amended_clause()
     if qualify is None or extra is None:
         print("zoo_screen3: not decided, runs missing.")
     elif qualify and extra:
