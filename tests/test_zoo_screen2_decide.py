@@ -1,6 +1,7 @@
 """zoo_screen2's decision script (benchmarks/results/zoo_screen2/decide.py) on synthetic results: the references come
 from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says. Also
-zoo_screen3's (benchmarks/results/zoo_screen3/decide.py), the same rule with its one candidate."""
+zoo_screen3's, zoo_screen4's and zoo_screen5's (benchmarks/results/zoo_screen{3,4,5}/decide.py), the same rule with
+their candidates (zoo_screen5's decides its candidate jointly with zoo_screen4's)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "benchmarks/results/zoo_screen2/decide.py"
 SCRIPT3 = REPO / "benchmarks/results/zoo_screen3/decide.py"
 SCRIPT4 = REPO / "benchmarks/results/zoo_screen4/decide.py"
+SCRIPT5 = REPO / "benchmarks/results/zoo_screen5/decide.py"
 
 
 def run_script(
@@ -50,6 +52,7 @@ def write(
                 "offppo_zoo": "zoo_confirm",
                 "offppo_zoo_newstd": "zoo_screen3",
                 "offppo_zoo_passes": "zoo_screen4",
+                "offppo_zoo_ppo_steps": "zoo_screen5",
             }.get(variant, "zoo_screen2")
             for k in range(3):
                 if skip == (variant, k):
@@ -156,3 +159,25 @@ def test_zoo_screen4_needs_three_of_five_tasks(
     out = run_script(other, monkeypatch, capsys, SCRIPT4)
     assert "| Swimmer-v4 | offppo_zoo_passes | 960 (960, 960, 960) | 1500 (1500, 1500, 1500) | -40.0% | -40.0% | no |" in out
     assert "offppo_zoo_passes: passes on 3 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_passes" in out
+
+
+def test_zoo_screen5_decides_jointly_with_zoo_screen4(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Both candidates qualify on all five tasks: the larger geometric mean (zoo_screen4's here) replaces offppo_zoo;
+    with zoo_screen4's below ppo_zoo on three tasks, zoo_screen5's does; a seed of either missing decides nothing."""
+    scale = {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_passes": 1.3, "offppo_zoo_ppo_steps": 1.2}
+    write(tmp_path, scale, envs=TASKS5)
+    out = run_script(tmp_path, monkeypatch, capsys, SCRIPT5)
+    assert "offppo_zoo_ppo_steps: passes on 5 of 5 tasks, geometric mean ratio 1.200" in out
+    assert "offppo_zoo_passes: passes on 5 of 5 tasks, geometric mean ratio 1.300" in out
+    assert "replaces offppo_zoo: offppo_zoo_passes" in out
+    below = {(env, "offppo_zoo_passes"): 0.5 for env in ("HalfCheetah-v4", "Ant-v4", "Swimmer-v4")}
+    other = tmp_path / "below"
+    write(other, scale, envs=TASKS5, task_scale=below)
+    out = run_script(other, monkeypatch, capsys, SCRIPT5)
+    assert "offppo_zoo_passes: passes on 2 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_ppo_steps" in out
+    missing = tmp_path / "missing"
+    write(missing, scale, envs=TASKS5, skip=("offppo_zoo_ppo_steps", 2))
+    out = run_script(missing, monkeypatch, capsys, SCRIPT5)
+    assert "| Swimmer-v4 | offppo_zoo_ppo_steps | not finished |" in out and "Not decided: runs missing." in out
