@@ -1,5 +1,6 @@
-"""The decision rule of the zoo screens after the first (``benchmarks/grids/zoo_screen2.yml`` wrote it; zoo_screen3
-and zoo_screen4 reuse it with their own candidates and tasks; each grid's ``decide.py`` calls :func:`decide`).
+"""The decision rule of the zoo screens after the first (``benchmarks/grids/zoo_screen2.yml`` wrote it; zoo_screen3,
+zoo_screen4 and zoo_screen5 reuse it with their own candidates and tasks; each grid's ``decide.py`` calls
+:func:`decide`).
 
 References are zoo_confirm's runs of the same specs (``ppo_zoo`` and ``offppo_zoo``, seeds 0-2). Per task and
 variant: each seed's mean evaluation return (all its evaluations), final return (mean of its last five) and whether
