@@ -139,7 +139,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     ``log_std_change_limit=None``, ``weight_cap`` ``None`` or >= 1, ``rho_bar`` and ``c_bar`` >= 1). GAE's advantage
     is ``advantage="gae"``, or the default ``advantage="paper"`` at ``gae_lambda=1`` only: on-policy the paper's
     ``A_t = delta_t + gamma * (v_{t+1} - V(s_{t+1}))`` and GAE(lambda)'s ``delta_t + gamma * lambda * (v_{t+1} -
-    V(s_{t+1}))`` differ unless ``lambda = 1``. The defaults are none of this (a 3-rollout replay, ``"tv"``, and
+    V(s_{t+1}))`` differ unless ``lambda = 1``. Truncations inside a rollout keep the identity; under VecNormalize it
+    holds while the statistics are fixed (updating ones normalise the replay at the update, PPO's data at collection).
+    The defaults are none of this (a 3-rollout replay, ``"tv"``, and
     ``n_steps``, ``batch_size``, ``clip_range`` other than PPO's).
 
     Paper: Meng, Zheng, Pan, Yin, "Off-Policy Proximal Policy Optimization", AAAI 2023 (Algorithm 1, Eq. 12)

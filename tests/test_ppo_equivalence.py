@@ -8,6 +8,7 @@ import pytest
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_offppo import OffPolicyPPO
 
@@ -93,6 +94,37 @@ def test_the_identity_holds_for_gaes_advantage_and_every_k_per_rollout_sampling(
     ppo, offppo = _after_two_updates({"gae_lambda": gae_lambda}, advantage=advantage, sampling=sampling)
     for a, b in zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True):
         np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), atol=1e-5)
+
+
+def _pendulum_vecnormalize(frozen: bool) -> VecNormalize:
+    env = VecNormalize(make_vec_env("Pendulum-v1", n_envs=1, seed=3), gamma=SETTINGS["gamma"])
+    if frozen:  # statistics far from the identity, fixed for the whole run
+        env.training = False
+        env.obs_rms.mean, env.obs_rms.var = np.array([0.2, -0.1, 0.5]), np.array([0.5, 0.4, 4.0])
+        env.ret_rms.var = np.array(30.0)
+    return env
+
+
+@pytest.mark.parametrize("normalize", [None, "frozen", "updating"])
+def test_the_identity_holds_across_a_truncation_and_under_fixed_vecnormalize_statistics(normalize: str | None) -> None:
+    """Rollouts of 256 steps cross Pendulum's 200-step time limit: OffPolicyPPO bootstraps the truncated step from
+    the stored terminal observation inside V-trace, PPO adds ``gamma * V(terminal_obs)`` to its reward, and both
+    give the same update. Under VecNormalize with fixed statistics too: the replay's original observations and
+    rewards, normalised at the update, are PPO's. With statistics that move during the rollout they part (9e-3
+    here): PPO normalises each step with the statistics of its collection, the replay with those of the update
+    (the documented difference; benchmarks/grids/zoo_swimmer.yml measures what it does on Swimmer)."""
+    settings = {**SETTINGS, "n_steps": 256, "batch_size": 64}
+    env = (lambda: "Pendulum-v1") if normalize is None else (lambda: _pendulum_vecnormalize(normalize == "frozen"))
+    ppo = PPO("MlpPolicy", env(), **settings).learn(2 * 256)
+    offppo = OffPolicyPPO("MlpPolicy", env(), buffer_size=256, advantage="gae", **MECHANISMS_OFF, **settings).learn(2 * 256)
+    assert offppo.replay_buffer.truncated.sum() == 1  # the second rollout (steps 256-511) holds step 400's time limit
+    gap = max(
+        float((a - b.detach()).abs().max()) for a, b in zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True)
+    )
+    if normalize == "updating":
+        assert gap > 1e-4
+    else:
+        assert gap < 1e-5
 
 
 def test_with_several_envs_the_same_data_makes_other_minibatches() -> None:
