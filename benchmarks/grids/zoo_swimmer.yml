@@ -1,4 +1,4 @@
-# A diagnostic grid for issue 39, written on 2026-12-21 at 13:15 UTC before any of its runs. Not a screen: it
+# A diagnostic grid for issue 39, written on 2026-12-21 at 12:47 UTC before any of its runs. Not a screen: it
 # decides which mechanism the next Swimmer candidate must address, and replaces nothing.
 #
 # Why: on Swimmer-v4 every reuse variant so far ends with a policy std far below ppo_zoo's (at 1M, seed 0:
