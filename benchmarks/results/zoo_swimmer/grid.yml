@@ -1,0 +1,47 @@
+# A diagnostic grid for issue 39, written on 2026-12-21 at 12:47 UTC before any of its runs. Not a screen: it
+# decides which mechanism the next Swimmer candidate must address, and replaces nothing.
+#
+# Why: on Swimmer-v4 every reuse variant so far ends with a policy std far below ppo_zoo's (at 1M, seed 0:
+# offppo_zoo 0.022, offppo_zoo_newstd 0.057, offppo_zoo_passes 0.108 and 0.16, offppo_zoo_ppo_steps 0.051, against
+# ppo_zoo's 0.29) and a return near the 50-120 that PPO reaches on Swimmer with a short horizon, where ppo_zoo, at
+# the zoo's gamma 0.9999, reaches 354. Leaving the old samples out of log_std's gradient did not stop it
+# (zoo_screen3), nor did PPO's passes (zoo_screen4) or PPO's Adam steps (zoo_screen5). Two explanations remain: the
+# replay itself (older data in the critic's and the policy's updates), or a difference between OffPolicyPPO and PPO
+# that a one-rollout replay keeps too. Under VecNormalize, OffPolicyPPO normalises the stored original
+# observations and rewards with the statistics of the update, where PPO uses those of collection; on a truncated
+# step it bootstraps from the terminal observation in V-trace, where PPO adds gamma * V(terminal_obs) to the reward;
+# and it trains from the replay's arrays, not SB3's RolloutBuffer. tests/test_ppo_equivalence.py shows one
+# rollout equal to PPO without VecNormalize and without a truncation inside a rollout; Swimmer has both (4 envs of
+# 1000-step episodes, rollouts of 1024 steps).
+#
+# Variant: offppo_zoo_m1, the zoo's Swimmer entry through sb3_offppo.from_ppo_hyperparams with a one-rollout
+# replay (replay_rollouts: 1; with M = 1 the minibatch and epoch rules leave PPO's batch_size 256 and n_epochs 10
+# as they are), so the update is PPO's on the same data, up to the differences above.
+#
+# Reading, written before the runs (seeds 0-2 at 1M, against zoo_confirm's ppo_zoo seeds 0-2):
+# - If offppo_zoo_m1's seed-mean final is at least 0.8 of ppo_zoo's and its seed-median std at 1M at least 0.6 of
+#   ppo_zoo's, the one-rollout algorithm is PPO on Swimmer and the narrowing is the replay's: the next Swimmer
+#   candidate changes what the replay feeds (the critic's data or the policy's).
+# - Otherwise the narrowing is there without reuse, and the next step is to find which of the differences above
+#   causes it, by a test against PPO under VecNormalize with truncations, before any new candidate.
+#   python -m benchmarks.runner benchmarks/grids/zoo_swimmer.yml --jobs 2
+#   python -m benchmarks.seed_table zoo_swimmer/offppo_zoo_m1 zoo_confirm/ppo_zoo --envs Swimmer-v4 --seeds 0 1 2
+name: zoo_swimmer
+paper_table: false
+description: >-
+  Swimmer-v4 at 1M steps, seeds 0-2: the zoo's tuned PPO entry converted with a one-rollout replay
+  (offppo_zoo_m1), against zoo_confirm's ppo_zoo; is the std's fall under reuse on Swimmer the replay's?
+hyperparams_dir: rl_zoo3
+envs: [Swimmer-v4]
+seeds: [0, 1, 2]
+n_timesteps: 1000000
+eval_freq: 10000
+n_eval_episodes: 5
+checkpoint_freq: 50000
+variants:
+  offppo_zoo_m1:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 1, minibatches: fixed_size, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
+reference:
+  zoo_confirm: [ppo_zoo]
