@@ -24,13 +24,25 @@
 #   candidate changes what the replay feeds (the critic's data or the policy's).
 # - Otherwise the narrowing is there without reuse, and the next step is to find which of the differences above
 #   causes it, by a test against PPO under VecNormalize with truncations, before any new candidate.
+#
+# Second variant, added at 13:11 UTC the same day, before any of its runs, after offppo_zoo_m1's seed 0 found the
+# gait that no 3-rollout run found (final 328, against ppo_zoo's 354 and 324 on seeds 0 and 1):
+# offppo_zoo_m2, a two-rollout replay with offppo_zoo_ppo_steps' rules (PPO's minibatch size, n_epochs 5 = PPO's
+# passes per sample over its two updates, so PPO's Adam steps per rollout). Does less old data let the gait be
+# found? Reading, on seeds 0-2 against ppo_zoo's seeds 0-2:
+# - seed-mean final at least 0.8 of ppo_zoo's and no seed collapsed: a two-rollout replay at PPO's steps becomes
+#   the candidate of a five-task screen (its rule written before its runs);
+# - seed-mean final below half of ppo_zoo's: under these settings any replay of old data (M = 2 or 3) keeps
+#   Swimmer from the gait, and the notes say so;
+# - in between: reported as measured, no screen follows from it alone.
 #   python -m benchmarks.runner benchmarks/grids/zoo_swimmer.yml --jobs 2
 #   python -m benchmarks.seed_table zoo_swimmer/offppo_zoo_m1 zoo_confirm/ppo_zoo --envs Swimmer-v4 --seeds 0 1 2
 name: zoo_swimmer
 paper_table: false
 description: >-
   Swimmer-v4 at 1M steps, seeds 0-2: the zoo's tuned PPO entry converted with a one-rollout replay
-  (offppo_zoo_m1), against zoo_confirm's ppo_zoo; is the std's fall under reuse on Swimmer the replay's?
+  (offppo_zoo_m1) and a two-rollout replay at PPO's steps (offppo_zoo_m2), against zoo_confirm's ppo_zoo; is the
+  std's fall under reuse on Swimmer the replay's?
 hyperparams_dir: rl_zoo3
 envs: [Swimmer-v4]
 seeds: [0, 1, 2]
@@ -43,5 +55,9 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 1, minibatches: fixed_size, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
+  offppo_zoo_m2:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 2, minibatches: fixed_size, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
 reference:
   zoo_confirm: [ppo_zoo]
