@@ -35,14 +35,23 @@
 # - seed-mean final below half of ppo_zoo's: under these settings any replay of old data (M = 2 or 3) keeps
 #   Swimmer from the gait, and the notes say so;
 # - in between: reported as measured, no screen follows from it alone.
+#
+# Third variant, added at 13:31 UTC the same day, before any of its runs, after offppo_zoo_m2's seed 0 found the gait
+# late (above 300 from 280k) and lost part of it as its std fell (0.048 at 1M; final 261): offppo_zoo_geppo_clip, a
+# 3-rollout replay with offppo_zoo_ppo_steps' rules and GePPO's clip scaling (clip_scale: geppo, 2 / (M + 1) = 0.5,
+# so the clip is 0.1), which bounds each update's move, measured against the oldest behaviour policy in the
+# replay, to about PPO's. zoo_screen chose PPO's clip at 300k on three other tasks; Swimmer was not among them.
+# Reading, on seeds 0-2 against ppo_zoo's seeds 0-2: as offppo_zoo_m2's, and beside it its seed-median std at 1M
+# against ppo_zoo's (at least 0.6 of it: the clip is what lets the std fall).
 #   python -m benchmarks.runner benchmarks/grids/zoo_swimmer.yml --jobs 2
 #   python -m benchmarks.seed_table zoo_swimmer/offppo_zoo_m1 zoo_confirm/ppo_zoo --envs Swimmer-v4 --seeds 0 1 2
 name: zoo_swimmer
 paper_table: false
 description: >-
   Swimmer-v4 at 1M steps, seeds 0-2: the zoo's tuned PPO entry converted with a one-rollout replay
-  (offppo_zoo_m1) and a two-rollout replay at PPO's steps (offppo_zoo_m2), against zoo_confirm's ppo_zoo; is the
-  std's fall under reuse on Swimmer the replay's?
+  (offppo_zoo_m1), a two-rollout replay at PPO's steps (offppo_zoo_m2) and a 3-rollout one with GePPO's clip
+  scaling (offppo_zoo_geppo_clip), against zoo_confirm's ppo_zoo; is the std's fall under reuse on Swimmer the
+  replay's, and what limits it?
 hyperparams_dir: rl_zoo3
 envs: [Swimmer-v4]
 seeds: [0, 1, 2]
@@ -59,5 +68,9 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 2, minibatches: fixed_size, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
+  offppo_zoo_geppo_clip:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_size, clip_scale: geppo, lr_adaptation: null, advantage: gae, epochs: per_sample}
 reference:
   zoo_confirm: [ppo_zoo]
