@@ -13,7 +13,7 @@ the largest). A variant with a seed not finished yet is listed as such and nothi
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +32,17 @@ def seed_stats(results: Path, grid: str, env_id: str, variant: str) -> np.ndarra
     return None if scores is None else screen_scores(scores)
 
 
-def decide(results: Path, candidates: Sequence[tuple[str, str]], tasks: Sequence[str], min_passes: int) -> list[str] | None:
+def decide(
+    results: Path,
+    candidates: Sequence[tuple[str, str]],
+    tasks: Sequence[str],
+    min_passes: int,
+    sources: Mapping[tuple[str, str], tuple[str, str]] | None = None,
+) -> list[str] | None:
     """Print the rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs) on ``tasks``; return the
-    candidates that qualify (``None`` while runs are missing)."""
+    candidates that qualify (``None`` while runs are missing). ``sources`` maps a candidate's ``(variant, env_id)``
+    to the ``(grid, variant)`` whose runs stand for it on that task: the same spec run by another grid, read there
+    rather than run twice."""
     print(
         "| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs ppo_zoo | final vs ppo_zoo | passes |"
     )
@@ -43,9 +51,13 @@ def decide(results: Path, candidates: Sequence[tuple[str, str]], tasks: Sequence
     for env_id in tasks:
         reference = seed_stats(results, REFERENCE[0], env_id, REFERENCE[1])
         for grid, variant in (REFERENCE, INCUMBENT, *candidates):
-            stats = seed_stats(results, grid, env_id, variant)
+            source_grid, source_variant = (sources or {}).get((variant, env_id), (grid, variant))
+            stats = seed_stats(results, source_grid, env_id, source_variant)
+            label = (
+                variant if (source_grid, source_variant) == (grid, variant) else f"{variant} ({source_grid}/{source_variant})"
+            )
             if stats is None:
-                print(f"| {env_id} | {variant} | not finished | | | | |")
+                print(f"| {env_id} | {label} | not finished | | | | |")
                 continue
             per_seed = [", ".join(f"{x:.0f}" for x in stats[:, i]) for i in (0, 1)]
             mean, final = stats[:, 0].mean(), stats[:, 1].mean()
@@ -56,7 +68,7 @@ def decide(results: Path, candidates: Sequence[tuple[str, str]], tasks: Sequence
                 verdicts.setdefault(variant, []).append((bool(ok), mean / ref_mean))
                 cells = [f"{mean / ref_mean - 1:+.1%}", f"{final / ref_final - 1:+.1%}", "yes" if ok else "no"]
             print(
-                f"| {env_id} | {variant} | {mean:.0f} ({per_seed[0]}) | {final:.0f} ({per_seed[1]}) | "
+                f"| {env_id} | {label} | {mean:.0f} ({per_seed[0]}) | {final:.0f} ({per_seed[1]}) | "
                 + " | ".join(cells)
                 + " |"
             )

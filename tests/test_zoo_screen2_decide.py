@@ -1,7 +1,8 @@
 """zoo_screen2's decision script (benchmarks/results/zoo_screen2/decide.py) on synthetic results: the references come
 from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says. Also
-zoo_screen3's, zoo_screen4's and zoo_screen5's (benchmarks/results/zoo_screen{3,4,5}/decide.py), the same rule with
-their candidates (zoo_screen5's decides its candidate jointly with zoo_screen4's)."""
+zoo_screen3's to zoo_screen6's (benchmarks/results/zoo_screen{3,4,5,6}/decide.py), the same rule with their
+candidates (zoo_screen5's decides its candidate jointly with zoo_screen4's; zoo_screen6's reads its Swimmer runs from
+zoo_swimmer and needs 4 passes of 5)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ SCRIPT = REPO / "benchmarks/results/zoo_screen2/decide.py"
 SCRIPT3 = REPO / "benchmarks/results/zoo_screen3/decide.py"
 SCRIPT4 = REPO / "benchmarks/results/zoo_screen4/decide.py"
 SCRIPT5 = REPO / "benchmarks/results/zoo_screen5/decide.py"
+SCRIPT6 = REPO / "benchmarks/results/zoo_screen6/decide.py"
 
 
 def run_script(
@@ -53,6 +55,8 @@ def write(
                 "offppo_zoo_newstd": "zoo_screen3",
                 "offppo_zoo_passes": "zoo_screen4",
                 "offppo_zoo_ppo_steps": "zoo_screen5",
+                "offppo_zoo_geppo_steps": "zoo_screen6",
+                "offppo_zoo_geppo_clip": "zoo_swimmer",
             }.get(variant, "zoo_screen2")
             for k in range(3):
                 if skip == (variant, k):
@@ -181,3 +185,32 @@ def test_zoo_screen5_decides_jointly_with_zoo_screen4(
     write(missing, scale, envs=TASKS5, skip=("offppo_zoo_ppo_steps", 2))
     out = run_script(missing, monkeypatch, capsys, SCRIPT5)
     assert "| Swimmer-v4 | offppo_zoo_ppo_steps | not finished |" in out and "Not decided: runs missing." in out
+
+
+def test_zoo_screen6_reads_swimmer_from_zoo_swimmer_and_needs_four_passes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The candidate's Swimmer seeds are zoo_swimmer's offppo_zoo_geppo_clip (the same spec): they decide that task,
+    and a zoo_screen6 Swimmer folder, were there one, is not read. Four passes of five qualify, three do not."""
+    scale = {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_geppo_steps": 1.2}
+    four = tmp_path / "four"
+    write(four, scale, envs=(*TASKS3, "Ant-v4"))
+    write(four, {"offppo_zoo_geppo_clip": 1.1}, envs=("Swimmer-v4",))
+    write(four, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
+    write(four, {"offppo_zoo_geppo_steps": 0.1}, envs=("Swimmer-v4",))  # a zoo_screen6 Swimmer folder: not read
+    below = {("Ant-v4", "offppo_zoo_geppo_steps"): 0.5}
+    out = run_script(four, monkeypatch, capsys, SCRIPT6)
+    assert "| Swimmer-v4 | offppo_zoo_geppo_steps (zoo_swimmer/offppo_zoo_geppo_clip) | 1760 (1760, 1760, 1760) |" in out
+    assert "offppo_zoo_geppo_steps: passes on 5 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_geppo_steps" in out
+    three = tmp_path / "three"
+    write(three, scale, envs=(*TASKS3, "Ant-v4"), task_scale=below)
+    write(three, {"offppo_zoo_geppo_clip": 0.5}, envs=("Swimmer-v4",))
+    write(three, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
+    out = run_script(three, monkeypatch, capsys, SCRIPT6)
+    assert "offppo_zoo_geppo_steps: passes on 3 of 5 tasks" in out and "offppo_zoo stays: no candidate qualifies" in out
+    missing = tmp_path / "missing"
+    write(missing, scale, envs=(*TASKS3, "Ant-v4"))
+    write(missing, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
+    out = run_script(missing, monkeypatch, capsys, SCRIPT6)
+    assert "| Swimmer-v4 | offppo_zoo_geppo_steps (zoo_swimmer/offppo_zoo_geppo_clip) | not finished |" in out
+    assert "Not decided: runs missing." in out
