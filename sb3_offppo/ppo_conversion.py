@@ -18,7 +18,8 @@ everything that entry tunes and adds reuse on top. :func:`from_ppo_hyperparams` 
   (``replay_rollouts`` times the gradient steps);
 - ``clip_scale`` multiplies the clip range: by default ``1.0``, PPO's clip range as it is; ``"geppo"`` is GePPO's
   ``2 / (M + 1)`` (M = ``replay_rollouts``), which keeps the total policy change per sample over its life in the
-  replay at PPO's, and on the zoo's entries learned no faster than PPO (zoo_screen);
+  replay at PPO's, and on the zoo's entries learned no faster than PPO (zoo_screen); ``"geppo_cap"`` lowers
+  only a clip above GePPO's for PPO's default 0.2 (0.1 at M = 3), so an entry's tuned 0.1 stays (zoo_screen7);
 - ``advantage`` is GAE's by default (on V-trace's values), the paper's one-step advantage on request;
 - the step size is the entry's own (``lr_adaptation=None``) unless a rule is named; with ``"tv"`` or ``"kl"``,
   ``lr_bounds`` defaults to ``(lr_floor * lr, lr_ceiling * lr)`` around the entry's initial rate.
@@ -66,7 +67,7 @@ PPO_DEFAULTED_KEYS = (
     "max_grad_norm",
 )
 MINIBATCH_RULES = ("fixed_count", "fixed_size")
-CLIP_SCALES = ("geppo",)
+CLIP_SCALES = ("geppo", "geppo_cap")
 EPOCH_RULES = ("per_update", "per_sample")
 
 
@@ -113,8 +114,10 @@ def from_ppo_hyperparams(
     :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)
     :param minibatches: ``"fixed_count"`` (PPO's minibatches per epoch, each ``M`` times as large) or
         ``"fixed_size"`` (PPO's minibatch size)
-    :param clip_scale: a positive number that multiplies PPO's clip range (``1.0``: PPO's as it is), or ``"geppo"``
-        (``2 / (M + 1)``)
+    :param clip_scale: a positive number that multiplies PPO's clip range (``1.0``: PPO's as it is), ``"geppo"``
+        (``2 / (M + 1)``), or ``"geppo_cap"``: PPO's clip range, but at most GePPO's for SB3 PPO's default clip,
+        ``0.2 * 2 / (M + 1)`` (an entry tuned to a smaller clip keeps it; a ``"lin_x"`` schedule is scaled whole by
+        the factor that caps its initial value)
     :param lr_adaptation: ``None`` (the entry's rate schedule as it is), ``"tv"`` or ``"kl"``
         (:mod:`sb3_offppo.step_size`)
     :param lr_floor: with a rule, the lower bound of the adapted rate as a multiple of the entry's initial rate
@@ -134,12 +137,9 @@ def from_ppo_hyperparams(
         raise ValueError(f"minibatches must be one of {MINIBATCH_RULES}, got {minibatches!r}")
     if isinstance(clip_scale, str):
         if clip_scale not in CLIP_SCALES:
-            raise ValueError(f"clip_scale must be 'geppo' or a positive number, got {clip_scale!r}")
-        clip_factor = 2.0 / (replay_rollouts + 1)
+            raise ValueError(f"clip_scale must be 'geppo', 'geppo_cap' or a positive number, got {clip_scale!r}")
     elif isinstance(clip_scale, bool) or not isinstance(clip_scale, (int, float)) or not clip_scale > 0:
-        raise ValueError(f"clip_scale must be 'geppo' or a positive number, got {clip_scale!r}")
-    else:
-        clip_factor = float(clip_scale)
+        raise ValueError(f"clip_scale must be 'geppo', 'geppo_cap' or a positive number, got {clip_scale!r}")
     if epochs not in EPOCH_RULES:
         raise ValueError(f"epochs must be one of {EPOCH_RULES}, got {epochs!r}")
     if lr_adaptation not in (None, "tv", "kl"):
@@ -156,6 +156,14 @@ def from_ppo_hyperparams(
         result["batch_size"] = int(result["batch_size"]) * replay_rollouts
     if epochs == "per_sample":
         result["n_epochs"] = max(1, round(int(result["n_epochs"]) / replay_rollouts))
+    geppo_factor = 2.0 / (replay_rollouts + 1)
+    if clip_scale == "geppo":
+        clip_factor = geppo_factor
+    elif clip_scale == "geppo_cap":
+        cap = float(ppo_defaults()["clip_range"]) * geppo_factor
+        clip_factor = min(1.0, cap / _initial_rate(_scale_schedule(result["clip_range"], 1.0, "clip_range")))
+    else:
+        clip_factor = float(clip_scale)
     result["clip_range"] = _scale_schedule(result["clip_range"], clip_factor, "clip_range")
     result.update(
         replay_rollouts=replay_rollouts,

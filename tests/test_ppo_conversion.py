@@ -1,6 +1,7 @@
 """from_ppo_hyperparams: a tuned PPO entry -> an OffPolicyPPO entry with reuse (issue 39), in the runner and the zoo."""
 
 import argparse
+import importlib.util
 from pathlib import Path
 from typing import Any
 
@@ -219,3 +220,50 @@ def test_minibatch_larger_than_a_rollout_with_sampling_all() -> None:
         OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=193, buffer_size=192)
     with pytest.raises(ValueError, match="batch_size must be <= the samples of one update"):
         OffPolicyPPO("MlpPolicy", "Pendulum-v1", n_steps=64, batch_size=96, buffer_size=192, sampling="stratified")
+
+
+@pytest.mark.parametrize(
+    ("entry_clip", "rollouts", "expected"),
+    [
+        (0.1, 3, 0.1),
+        (0.2, 3, 0.1),
+        (0.3, 3, 0.1),
+        (0.05, 3, 0.05),
+        (0.2, 1, 0.2),
+        (0.2, 2, 0.2 * 2 / 3),
+        ("lin_0.3", 3, "lin_0.1"),
+        ("lin_0.05", 3, "lin_0.05"),
+    ],
+)
+def test_geppo_cap_lowers_only_a_clip_above_geppos_for_ppos_default(
+    entry_clip: float | str, rollouts: int, expected: float | str
+) -> None:
+    """clip_scale="geppo_cap": min(the entry's clip, 0.2 * 2 / (M + 1)), 0.2 being SB3 PPO's default clip; a schedule
+    is scaled whole by the factor that caps its initial value."""
+    converted = from_ppo_hyperparams({"clip_range": entry_clip}, replay_rollouts=rollouts, clip_scale="geppo_cap")
+    assert converted["clip_range"] == (expected if isinstance(expected, str) else pytest.approx(expected))
+    # Without clip_range in the entry, SB3 PPO's default 0.2 is the one capped.
+    assert from_ppo_hyperparams({}, replay_rollouts=3, clip_scale="geppo_cap")["clip_range"] == pytest.approx(0.1)
+
+
+def test_zoo_screen7_reads_runs_of_its_own_spec() -> None:
+    """zoo_screen7 runs nothing: each task's spec of its candidate must be, key for key, that of the variant its
+    decision script reads there (zoo_screen5, zoo_screen6 or zoo_swimmer), or the decision would read another
+    experiment."""
+    spec = importlib.util.spec_from_file_location("zoo_screen7_decide", REPO / "benchmarks/results/zoo_screen7/decide.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    _, candidate = load_grid(REPO / "benchmarks" / "grids" / "zoo_screen7.yml", seeds=[0])
+    for run in candidate:
+        grid, variant = module.SOURCES[(run.variant, run.env_id)]
+        _, (source,) = load_grid(
+            REPO / "benchmarks" / "grids" / f"{grid}.yml", envs=[run.env_id], seeds=[0], variants=[variant]
+        )
+        assert (source.algo, source.n_timesteps, source.eval_freq, source.n_eval_episodes) == (
+            run.algo,
+            run.n_timesteps,
+            run.eval_freq,
+            run.n_eval_episodes,
+        )
+        assert source.hyperparams == run.hyperparams, run.env_id
+    assert {run.env_id for run in candidate} == {env for _, env in module.SOURCES}
