@@ -119,7 +119,8 @@ def test_the_identity_holds_across_a_truncation_and_under_fixed_vecnormalize_sta
     offppo = OffPolicyPPO("MlpPolicy", env(), buffer_size=256, advantage="gae", **MECHANISMS_OFF, **settings).learn(2 * 256)
     assert offppo.replay_buffer.truncated.sum() == 1  # the second rollout (steps 256-511) holds step 400's time limit
     gap = max(
-        float((a - b.detach()).abs().max()) for a, b in zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True)
+        float((a.detach() - b.detach()).abs().max())
+        for a, b in zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True)
     )
     if normalize == "updating":
         assert gap > 1e-4
@@ -137,7 +138,7 @@ def test_with_several_envs_the_same_data_makes_other_minibatches() -> None:
     offppo = OffPolicyPPO("MlpPolicy", buffer_size=2 * SETTINGS["n_steps"], advantage="gae", **MECHANISMS_OFF, **settings)
     offppo.learn(2 * 2 * SETTINGS["n_steps"])
     pairs = zip(ppo.policy.parameters(), offppo.policy.parameters(), strict=True)
-    assert max(float((a - b).abs().max()) for a, b in pairs) > 1e-4
+    assert max(float((a - b).detach().abs().max()) for a, b in pairs) > 1e-4
 
 
 def test_the_docstring_and_the_docs_state_the_identitys_conditions() -> None:
