@@ -1,7 +1,9 @@
 """A replay of one rollout is PPO (same data, same targets, same update) where the advantage is GAE's: ``"gae"``, or the
 paper's with ``gae_lambda=1`` (the class docstring's conditions)."""
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -72,14 +74,17 @@ def test_the_papers_advantage_is_gaes_on_one_rollout_only_at_lambda_1(advantage:
         assert difference > 0.1 * float(ppo_advantages.std())  # a tenth of the scale normalisation divides by
 
 
-def _after_two_updates(ppo_kwargs: dict, **offppo_kwargs: object) -> tuple[PPO, OffPolicyPPO]:
+def _after_two_updates(
+    ppo_kwargs: dict, make_env: Callable[[], Any] = lambda: "Pendulum-v1", **offppo_kwargs: object
+) -> tuple[PPO, OffPolicyPPO]:
+    """PPO and OffPolicyPPO with a one-rollout replay, each after two collections and updates on ``make_env()``."""
     # Sequentially: the global RNGs are shared, and each constructor re-seeds them.
     settings = {**SETTINGS, **ppo_kwargs}
-    ppo = PPO("MlpPolicy", "Pendulum-v1", **settings).learn(2 * SETTINGS["n_steps"])
+    ppo = PPO("MlpPolicy", make_env(), **settings).learn(2 * settings["n_steps"])
     offppo = OffPolicyPPO(
-        "MlpPolicy", "Pendulum-v1", buffer_size=SETTINGS["n_steps"], **{**MECHANISMS_OFF, **settings, **offppo_kwargs}
+        "MlpPolicy", make_env(), buffer_size=settings["n_steps"], **{**MECHANISMS_OFF, **settings, **offppo_kwargs}
     )
-    return ppo, offppo.learn(2 * SETTINGS["n_steps"])
+    return ppo, offppo.learn(2 * settings["n_steps"])
 
 
 @pytest.mark.parametrize(
@@ -113,10 +118,8 @@ def test_the_identity_holds_across_a_truncation_and_under_fixed_vecnormalize_sta
     rewards, normalised at the update, are PPO's. With statistics that move during the rollout they part (9e-3
     here): PPO normalises each step with the statistics of its collection, the replay with those of the update
     (the documented difference; benchmarks/grids/zoo_swimmer.yml measures what it does on Swimmer)."""
-    settings = {**SETTINGS, "n_steps": 256, "batch_size": 64}
     env = (lambda: "Pendulum-v1") if normalize is None else (lambda: _pendulum_vecnormalize(normalize == "frozen"))
-    ppo = PPO("MlpPolicy", env(), **settings).learn(2 * 256)
-    offppo = OffPolicyPPO("MlpPolicy", env(), buffer_size=256, advantage="gae", **MECHANISMS_OFF, **settings).learn(2 * 256)
+    ppo, offppo = _after_two_updates({"n_steps": 256, "batch_size": 64}, make_env=env, advantage="gae")
     assert offppo.replay_buffer.truncated.sum() == 1  # the second rollout (steps 256-511) holds step 400's time limit
     gap = max(
         float((a.detach() - b.detach()).abs().max())
