@@ -1,11 +1,11 @@
 """Per-seed table of the zoo grids' runs, for their notes (issue 39): one row per task, variant and seed.
 
 The scores are the decision rules' own (:func:`benchmarks.stats.seed_scores` and :func:`~benchmarks.stats.screen_scores`):
-the mean of all evaluation returns, the final return (mean of the last five) and whether the run collapsed (diverged,
-or a final below half its best evaluation). Beside them, from the run's ``updates.csv``: the policy's std at the
-updates that end 20%, 50% and 100% of the run's updates, the median exact KL(pi_old || pi_new) over the last 20% of
-the updates, and the training steps/s of ``done.json``. Seeds not finished are listed with the steps they reached.
-The numbers inform the notes; the decision is each grid's ``decide.py``.
+the mean of all evaluation returns, the final return (mean of the last five), the best evaluation and whether the run
+collapsed (diverged, or a final below half its best evaluation). Beside them, from the run's ``updates.csv``: the
+policy's std at the updates that end 20%, 50% and 100% of the run's updates, the median exact KL(pi_old || pi_new)
+over the last 20% of the updates, and the training steps/s of ``done.json``. Seeds not finished are listed with the
+steps they reached. The numbers inform the notes; the decision is each grid's ``decide.py``.
 
     python -m benchmarks.seed_table [--results benchmarks/results] [--seeds 0 1 2] [--envs ...] GRID/VARIANT ...
 """
@@ -26,7 +26,7 @@ STD_AT = (0.2, 0.5, 1.0)  # fractions of a run's updates at which its std is rea
 
 
 def seed_row(results: Path, grid: str, env_id: str, variant: str, seed: int) -> dict[str, float | str] | None:
-    """One finished run's row (keys: mean, final, collapsed, std_20, std_50, std_100, kl_late, steps_per_s), the
+    """One finished run's row (keys: mean, final, best, collapsed, std_20, std_50, std_100, kl_late, steps_per_s), the
     steps it reached as ``{"status": ...}`` while unfinished, or ``None`` when the folder does not exist."""
     run_dir = results / grid / env_id / variant / f"seed_{seed}"
     if not run_dir.exists():
@@ -37,7 +37,7 @@ def seed_row(results: Path, grid: str, env_id: str, variant: str, seed: int) -> 
     scores = seed_scores(results, grid, env_id, variant, [seed])
     assert scores is not None  # done.json exists
     mean, final, collapsed = screen_scores(scores)[0]
-    row: dict[str, float | str] = {"mean": mean, "final": final, "collapsed": bool(collapsed)}
+    row: dict[str, float | str] = {"mean": mean, "final": final, "best": scores[0, 3], "collapsed": bool(collapsed)}
     updates_file = csv_path(run_dir, "updates")
     updates = pd.read_csv(updates_file) if updates_file.exists() else pd.DataFrame()
     n = len(updates)
@@ -53,8 +53,8 @@ def seed_row(results: Path, grid: str, env_id: str, variant: str, seed: int) -> 
 def table(results: Path, rows: Sequence[tuple[str, str]], envs: Sequence[str], seeds: Sequence[int]) -> list[str]:
     """The markdown lines of the table for ``rows`` (``(grid, variant)`` pairs)."""
     lines = [
-        "| task | variant | seed | mean eval | final | collapsed | std 20% / 50% / 100% | late KL | steps/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | variant | seed | mean eval | final | best eval | collapsed | std 20% / 50% / 100% | late KL | steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for env_id in envs:
         for grid, variant in rows:
@@ -64,11 +64,12 @@ def table(results: Path, rows: Sequence[tuple[str, str]], envs: Sequence[str], s
                     continue
                 head = f"| {env_id} | {variant} | {seed} |"
                 if "status" in row:
-                    lines.append(f"{head} {row['status']} | | | | | |")
+                    lines.append(f"{head} {row['status']} | | | | | | |")
                     continue
                 std = " / ".join(f"{row[f'std_{round(f * 100)}']:.3f}" for f in STD_AT)
                 lines.append(
-                    f"{head} {row['mean']:.0f} | {row['final']:.0f} | {'yes' if row['collapsed'] else 'no'} | {std} |"
+                    f"{head} {row['mean']:.0f} | {row['final']:.0f} | {row['best']:.0f} |"
+                    f" {'yes' if row['collapsed'] else 'no'} | {std} |"
                     f" {row['kl_late']:.4f} | {row['steps_per_s']:.0f} |"
                 )
     return lines

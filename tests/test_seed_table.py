@@ -32,6 +32,7 @@ def test_seed_row_scores_std_and_late_kl(tmp_path: Path) -> None:
     row = seed_table.seed_row(tmp_path, "zoo_confirm", "Hopper-v4", "ppo_zoo", 0)
     assert row["mean"] == pytest.approx(np.mean(curve))
     assert row["final"] == pytest.approx(np.mean(curve[-5:]))
+    assert row["best"] == max(curve)
     assert row["collapsed"] is False
     # 50 updates: 20% ends at the 10th (index 9), 50% at the 25th, 100% at the last.
     assert (row["std_20"], row["std_50"], row["std_100"]) == pytest.approx((stds[9], stds[24], stds[49]))
@@ -47,7 +48,7 @@ def test_seed_row_marks_a_collapse_and_an_unfinished_or_missing_seed(tmp_path: P
     assert seed_table.seed_row(tmp_path, "g", "Ant-v4", "v", 2) is None
     lines = seed_table.table(tmp_path, [("g", "v")], ["Ant-v4"], [0, 1, 2])
     assert len(lines) == 4  # header, rule, seeds 0 and 1
-    assert "| Ant-v4 | v | 0 | 500 | 300 | yes |" in lines[2]
+    assert "| Ant-v4 | v | 0 | 500 | 300 | 2000 | yes |" in lines[2]
     assert lines[3].startswith(f"| Ant-v4 | v | 1 | partial at {STEP} |")
 
 
@@ -55,6 +56,6 @@ def test_command_prints_the_table_and_rejects_a_bad_row(tmp_path: Path, capsys: 
     fake_run(tmp_path, "zoo_screen5", "Swimmer-v4", "cand", 0, [10.0, 20.0, 30.0], STEP, done=True)
     seed_table.main(["zoo_screen5/cand", "--results", str(tmp_path), "--envs", "Swimmer-v4", "--seeds", "0"])
     out = capsys.readouterr().out
-    assert "| Swimmer-v4 | cand | 0 | 20 | 20 | no |" in out
+    assert "| Swimmer-v4 | cand | 0 | 20 | 20 | 30 | no |" in out
     with pytest.raises(ValueError, match="rows"):
         seed_table.main(["--results", str(tmp_path), "cand"])
