@@ -75,6 +75,15 @@ class RunSpec:
         return cls(**data)
 
 
+def parse_grid_variant(text: str, parameter: str) -> tuple[str, str]:
+    """``"GRID/VARIANT"`` (e.g. ``zoo_confirm/ppo_zoo``) -> ``(grid, variant)``; a ValueError naming ``parameter``
+    for anything else."""
+    grid, sep, variant = text.partition("/")
+    if not sep or not grid or not variant or "/" in variant:
+        raise ValueError(f"{parameter}: expected GRID/VARIANT (e.g. zoo_confirm/ppo_zoo), got {text!r}")
+    return grid, variant
+
+
 def parse_seeds(value: str | int | Sequence[int]) -> list[int]:
     """``[0, 1]``, ``3`` or ``"0-4,7"`` -> list of ints."""
     if isinstance(value, int):

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmarks.grid_spec import parse_grid_variant
 from benchmarks.stats import LATE_PHASE, screen_scores, seed_scores
 from benchmarks.storage import csv_path, read_json, run_status
 
@@ -75,13 +76,6 @@ def table(results: Path, rows: Sequence[tuple[str, str]], envs: Sequence[str], s
     return lines
 
 
-def parse_row(text: str) -> tuple[str, str]:
-    grid, sep, variant = text.partition("/")
-    if not sep or not grid or not variant or "/" in variant:
-        raise ValueError(f"rows: expected GRID/VARIANT (e.g. zoo_confirm/ppo_zoo), got {text!r}")
-    return grid, variant
-
-
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("rows", nargs="+", help="GRID/VARIANT, e.g. zoo_confirm/ppo_zoo")
@@ -89,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--envs", nargs="+", default=list(TASKS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     args = parser.parse_args(argv)
-    print("\n".join(table(args.results, [parse_row(r) for r in args.rows], args.envs, args.seeds)))
+    print("\n".join(table(args.results, [parse_grid_variant(r, "rows") for r in args.rows], args.envs, args.seeds)))
 
 
 if __name__ == "__main__":
