@@ -24,7 +24,9 @@ def load_decide():
 decide = load_decide()
 
 
-def write(root: Path, ant_candidate_scale: float = 1.0, skip: tuple[str, str, int] | None = None) -> None:
+def write(
+    root: Path, ant_candidate_scale: float = 1.0, skip: tuple[str, str, int] | None = None, candidate: str = "offppo_zoo"
+) -> None:
     """Seeds 0-4 of both variants on the five tasks, 11 evaluations 100k apart (0 to 1M).
 
     - ppo_zoo seed k: 300 i + k at 100k i (final, the mean of the last five: 2400 + k; IQM over seeds 2402);
@@ -38,7 +40,7 @@ def write(root: Path, ant_candidate_scale: float = 1.0, skip: tuple[str, str, in
                 fake_run(root, "zoo_confirm", env_id, "ppo_zoo", k, [300.0 * i + k for i in range(11)], STEP, done=True)
             scale = ant_candidate_scale if env_id == "Ant-v4" else 1.0
             curve = [scale * min(1000.0 * i, 5000.0) + k for i in range(11)]
-            fake_run(root, "zoo_confirm", env_id, "offppo_zoo", k, curve, STEP, done=True)
+            fake_run(root, "zoo_confirm", env_id, candidate, k, curve, STEP, done=True)
 
 
 def test_a_candidate_ahead_on_every_clause_wins(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -71,3 +73,15 @@ def test_a_missing_seed_leaves_the_decision_pending(tmp_path: Path, capsys: pyte
     assert "| Walker2d-v4 | 0,1,2,4 / 0,1,2,3,4 |" in out
     assert "- no run diverges: pending (so far it holds)." in out
     assert "Decision: pending (not all runs finished)." in out
+
+
+def test_the_rule_judges_a_named_candidate_in_offppo_zoos_place(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The grid's amendment: a screen's candidate that replaced offppo_zoo is judged by the same rule."""
+    write(tmp_path, ant_candidate_scale=0.4, candidate="offppo_zoo_next")
+    decide.main([str(tmp_path), "--reps", "50", "--candidate", "offppo_zoo_next"])
+    out = capsys.readouterr().out
+    assert "| task | seeds ppo_zoo / offppo_zoo_next |" in out and "| Hopper-v4 | 0,1,2,3,4 / 0,1,2,3,4 |" in out
+    assert "More than 5% below on: Ant-v4." in out
+    assert "Decision: offppo_zoo_next does not win by the rule." in out
+    decide.main([str(tmp_path), "--reps", "50"])  # offppo_zoo has no runs here: nothing to judge yet
+    assert "Decision: pending (not all runs finished)." in capsys.readouterr().out

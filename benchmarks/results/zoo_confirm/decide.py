@@ -1,6 +1,8 @@
 """zoo_confirm's decision rule (written in benchmarks/grids/zoo_confirm.yml before any run), offppo_zoo against ppo_zoo.
 
-Run from the repository root: ``python benchmarks/results/zoo_confirm/decide.py [results] [--reps N]``. It prints, per
+Run from the repository root: ``python benchmarks/results/zoo_confirm/decide.py [results] [--reps N] [--candidate
+VARIANT]``; ``--candidate`` applies the same rule to a screen's candidate that replaced offppo_zoo (the grid file's
+amendment of 2026-12-21). It prints, per
 task, the finished seeds of each variant and every quantity the rule names, then each clause with its verdict; a
 clause whose tasks are not all finished (seeds 0-4 of both variants) reads "pending", with what the finished seeds
 say so far. The quantities are computed as the report computes them:
@@ -63,10 +65,10 @@ def iqm_ci(values: list[float], reps: int) -> tuple[float, float, float]:
     return iqm_with_ci({"runs": np.asarray(values, dtype=float)[:, None]}, reps)["runs"]
 
 
-def task_row(results: Path, env_id: str, reps: int) -> dict:
+def task_row(results: Path, env_id: str, reps: int, candidate: str = CANDIDATE) -> dict:
     """Every quantity of the rule on one task (those that need both variants only when both have runs)."""
-    row: dict = {"env_id": env_id}
-    for variant in (REFERENCE, CANDIDATE):
+    row: dict = {"env_id": env_id, "candidate": candidate}
+    for variant in (REFERENCE, candidate):
         runs = finished(results, env_id, variant)
         row[variant] = runs
         if not runs:
@@ -76,12 +78,12 @@ def task_row(results: Path, env_id: str, reps: int) -> dict:
         row[f"{variant}.steps_per_s"] = float(np.mean([r["steps_per_s"] for r in runs]))
         threshold = THRESHOLDS[task_of(env_id)]
         row[f"{variant}.reached"] = sum(time_to_threshold(r["steps"], r["returns"], threshold) is not None for r in runs)
-    if row[REFERENCE] and row[CANDIDATE]:
+    if row[REFERENCE] and row[candidate]:
         target = efficiency.target_return([r["returns"] for r in row[REFERENCE]])
-        length = min(len(r["returns"]) for r in row[CANDIDATE])
-        curves = np.array([r["returns"][:length] for r in row[CANDIDATE]])
+        length = min(len(r["returns"]) for r in row[candidate])
+        curves = np.array([r["returns"][:length] for r in row[candidate]])
         row["target"] = target
-        row["ratio"] = efficiency.efficiency_ratio(row[CANDIDATE][0]["steps"][:length], curves, target, BUDGET, reps)
+        row["ratio"] = efficiency.efficiency_ratio(row[candidate][0]["steps"][:length], curves, target, BUDGET, reps)
     return row
 
 
@@ -99,56 +101,58 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results", nargs="?", default="benchmarks/results", type=Path)
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples (the report's default)")
+    parser.add_argument("--candidate", default=CANDIDATE, help="the variant judged against ppo_zoo")
     args = parser.parse_args(argv)
-    rows = [task_row(args.results, env_id, args.reps) for env_id in TASKS]
+    candidate = args.candidate
+    rows = [task_row(args.results, env_id, args.reps, candidate) for env_id in TASKS]
     header = [
         "task",
-        "seeds ppo_zoo / offppo_zoo",
+        f"seeds ppo_zoo / {candidate}",
         "mean evaluation IQM ppo_zoo",
-        "offppo_zoo",
+        candidate,
         "final IQM ppo_zoo",
-        "offppo_zoo",
+        candidate,
         "efficiency ratio",
         "seeds at the threshold",
-        "steps/s ppo_zoo / offppo_zoo",
+        f"steps/s ppo_zoo / {candidate}",
     ]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for row in rows:
-        seeds = " / ".join(",".join(str(r["seed"]) for r in row[v]) or "none" for v in (REFERENCE, CANDIDATE))
+        seeds = " / ".join(",".join(str(r["seed"]) for r in row[v]) or "none" for v in (REFERENCE, candidate))
         ratio = row.get("ratio")
         ratio_text = (
             "" if ratio is None else f"{ratio.ratio:.1f} [{ratio.low:.1f}, {ratio.high:.1f}] (target {row['target']:.0f})"
         )
-        reached = " / ".join(str(row.get(f"{v}.reached", "")) for v in (REFERENCE, CANDIDATE))
-        speed = " / ".join(f"{row[f'{v}.steps_per_s']:.0f}" if row[v] else "" for v in (REFERENCE, CANDIDATE))
+        reached = " / ".join(str(row.get(f"{v}.reached", "")) for v in (REFERENCE, candidate))
+        speed = " / ".join(f"{row[f'{v}.steps_per_s']:.0f}" if row[v] else "" for v in (REFERENCE, candidate))
         cells = [
             row["env_id"],
             seeds,
             fmt(row.get(f"{REFERENCE}.mean")),
-            fmt(row.get(f"{CANDIDATE}.mean")),
+            fmt(row.get(f"{candidate}.mean")),
             fmt(row.get(f"{REFERENCE}.final")),
-            fmt(row.get(f"{CANDIDATE}.final")),
+            fmt(row.get(f"{candidate}.final")),
             ratio_text,
             reached,
             speed,
         ]
         print("| " + " | ".join(cells) + " |")
     print()
-    both = [r for r in rows if r[REFERENCE] and r[CANDIDATE]]
-    complete = all(len(r[v]) == len(SEEDS) for r in rows for v in (REFERENCE, CANDIDATE))
+    both = [r for r in rows if r[REFERENCE] and r[candidate]]
+    complete = all(len(r[v]) == len(SEEDS) for r in rows for v in (REFERENCE, candidate))
     print(f"Tasks with runs of both variants: {len(both)} of {len(TASKS)}; all seeds finished: {complete}.")
     verdicts = []
     diverged = [
         f"{r['env_id']} {v} seed {run['seed']}"
         for r in rows
-        for v in (REFERENCE, CANDIDATE)
+        for v in (REFERENCE, candidate)
         for run in r[v]
         if run["diverged"]
     ]
     verdicts.append(clause("no run diverges", complete, not diverged, f"Diverged: {', '.join(diverged) or 'none'}."))
-    above = [r["env_id"] for r in both if r[f"{CANDIDATE}.mean"][0] > r[f"{REFERENCE}.mean"][0]]
-    apart = [r["env_id"] for r in both if r[f"{CANDIDATE}.mean"][1] > r[f"{REFERENCE}.mean"][2]]
+    above = [r["env_id"] for r in both if r[f"{candidate}.mean"][0] > r[f"{REFERENCE}.mean"][0]]
+    apart = [r["env_id"] for r in both if r[f"{candidate}.mean"][1] > r[f"{REFERENCE}.mean"][2]]
     verdicts.append(
         clause(
             "mean-evaluation IQM above ppo_zoo's on >= 4 of 5 tasks, intervals apart on >= 2",
@@ -160,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     behind = [
         r["env_id"]
         for r in both
-        if r[f"{CANDIDATE}.final"][0] < r[f"{REFERENCE}.final"][0] - 0.05 * abs(r[f"{REFERENCE}.final"][0])
+        if r[f"{candidate}.final"][0] < r[f"{REFERENCE}.final"][0] - 0.05 * abs(r[f"{REFERENCE}.final"][0])
     ]
     verdicts.append(
         clause(
@@ -180,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     short = [
-        f"{r['env_id']} ({r.get(f'{CANDIDATE}.reached', 0)} of {len(r[CANDIDATE])})"
+        f"{r['env_id']} ({r.get(f'{candidate}.reached', 0)} of {len(r[candidate])})"
         for r in rows
-        if r["env_id"] in THRESHOLD_TASKS and r.get(f"{CANDIDATE}.reached", 0) < 3
+        if r["env_id"] in THRESHOLD_TASKS and r.get(f"{candidate}.reached", 0) < 3
     ]
     verdicts.append(
         clause(
@@ -192,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Short of 3 seeds: {', '.join(short) or 'none'}.",
         )
     )
-    slower = [r["env_id"] for r in both if r[f"{CANDIDATE}.steps_per_s"] < r[f"{REFERENCE}.steps_per_s"]]
+    slower = [r["env_id"] for r in both if r[f"{candidate}.steps_per_s"] < r[f"{REFERENCE}.steps_per_s"]]
     verdicts.append(
         clause(
             "training steps/s at least ppo_zoo's on every task",
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     if None in verdicts:
         print("\nDecision: pending (not all runs finished).")
     else:
-        print(f"\nDecision: offppo_zoo {'wins' if all(verdicts) else 'does not win'} by the rule.")
+        print(f"\nDecision: {candidate} {'wins' if all(verdicts) else 'does not win'} by the rule.")
     return 0
 
 
