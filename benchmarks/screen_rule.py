@@ -32,17 +32,31 @@ def seed_stats(results: Path, grid: str, env_id: str, variant: str) -> np.ndarra
     return None if scores is None else screen_scores(scores)
 
 
+def task_pass(reference: np.ndarray, stats: np.ndarray) -> tuple[bool, float]:
+    """(passes, seed-mean mean-evaluation ratio) of a variant's :func:`seed_stats` against ppo_zoo's on one task: no
+    seed collapsed, the seed-mean mean evaluation above ppo_zoo's, the seed-mean final at most 5% below."""
+    mean, final = stats[:, 0].mean(), stats[:, 1].mean()
+    ref_mean, ref_final = reference[:, 0].mean(), reference[:, 1].mean()
+    return bool(stats[:, 2].sum() == 0 and mean > ref_mean and final >= 0.95 * ref_final), float(mean / ref_mean)
+
+
 def decide(
     results: Path,
     candidates: Sequence[tuple[str, str]],
     tasks: Sequence[str],
     min_passes: int,
     sources: Mapping[tuple[str, str], tuple[str, str]] | None = None,
+    incumbent: tuple[str, str] = INCUMBENT,
+    passes_first: bool = False,
 ) -> list[str] | None:
     """Print the rule's table and verdict for ``candidates`` (``(grid, variant)`` pairs) on ``tasks``; return the
-    candidates that qualify (``None`` while runs are missing). ``sources`` maps a candidate's ``(variant, env_id)``
-    to the ``(grid, variant)`` whose runs stand for it on that task: the same spec run by another grid, read there
-    rather than run twice."""
+    candidates that qualify, the one that replaces the incumbent first (``None`` while runs are missing).
+    ``sources`` maps a candidate's ``(variant, env_id)`` to the ``(grid, variant)`` whose runs stand for it on that
+    task: the same spec run by another grid, read there rather than run twice. ``incumbent``: the variant a
+    candidate must beat (zoo_confirm's offppo_zoo, or a screen's choice that a later screen challenges). A candidate
+    qualifies with at least ``min_passes`` passes and, against the incumbent, at least as many passes and a larger
+    geometric mean of the mean-evaluation ratios; with ``passes_first``, more passes, or as many and a larger
+    geometric mean."""
     print(
         "| task | variant | mean evaluation (seeds 0, 1, 2) | final (seeds 0, 1, 2) | vs ppo_zoo | final vs ppo_zoo | passes |"
     )
@@ -50,7 +64,7 @@ def decide(
     verdicts: dict[str, list[tuple[bool, float]]] = {}
     for env_id in tasks:
         reference = seed_stats(results, REFERENCE[0], env_id, REFERENCE[1])
-        for grid, variant in (REFERENCE, INCUMBENT, *candidates):
+        for grid, variant in (REFERENCE, incumbent, *candidates):
             source_grid, source_variant = (sources or {}).get((variant, env_id), (grid, variant))
             stats = seed_stats(results, source_grid, env_id, source_variant)
             label = (
@@ -63,17 +77,17 @@ def decide(
             mean, final = stats[:, 0].mean(), stats[:, 1].mean()
             cells = ["", "", ""]
             if variant != REFERENCE[1] and reference is not None:
-                ref_mean, ref_final = reference[:, 0].mean(), reference[:, 1].mean()
-                ok = stats[:, 2].sum() == 0 and mean > ref_mean and final >= 0.95 * ref_final
-                verdicts.setdefault(variant, []).append((bool(ok), mean / ref_mean))
-                cells = [f"{mean / ref_mean - 1:+.1%}", f"{final / ref_final - 1:+.1%}", "yes" if ok else "no"]
+                ok, ratio = task_pass(reference, stats)
+                verdicts.setdefault(variant, []).append((ok, ratio))
+                cells = [f"{ratio - 1:+.1%}", f"{final / reference[:, 1].mean() - 1:+.1%}", "yes" if ok else "no"]
             print(
                 f"| {env_id} | {label} | {mean:.0f} ({per_seed[0]}) | {final:.0f} ({per_seed[1]}) | "
                 + " | ".join(cells)
                 + " |"
             )
     print()
-    names = [INCUMBENT[1]] + [v for _, v in candidates]
+    inc = incumbent[1]
+    names = [inc] + [v for _, v in candidates]
     if any(len(verdicts.get(v, [])) < len(tasks) for v in names):
         print("Not decided: runs missing.")
         return None
@@ -81,13 +95,15 @@ def decide(
     geo = {v: float(np.exp(np.mean(np.log([r for _, r in verdicts[v]])))) for v in names}
     for v in names:
         print(f"{v}: passes on {passes[v]} of {len(tasks)} tasks, geometric mean ratio {geo[v]:.3f}")
-    qualify = [
-        v
-        for _, v in candidates
-        if passes[v] >= min_passes and passes[v] >= passes[INCUMBENT[1]] and geo[v] > geo[INCUMBENT[1]]
-    ]
+
+    def beats_incumbent(v: str) -> bool:
+        if passes_first:
+            return passes[v] > passes[inc] or (passes[v] == passes[inc] and geo[v] > geo[inc])
+        return passes[v] >= passes[inc] and geo[v] > geo[inc]
+
+    qualify = sorted((v for _, v in candidates if passes[v] >= min_passes and beats_incumbent(v)), key=geo.__getitem__)[::-1]
     if qualify:
-        print(f"replaces offppo_zoo: {max(qualify, key=geo.__getitem__)}")
+        print(f"replaces {inc}: {qualify[0]}")
     else:
-        print("offppo_zoo stays: no candidate qualifies")
+        print(f"{inc} stays: no candidate qualifies")
     return qualify
