@@ -246,18 +246,29 @@ def test_geppo_cap_lowers_only_a_clip_above_geppos_for_ppos_default(
     assert from_ppo_hyperparams({}, replay_rollouts=3, clip_scale="geppo_cap")["clip_range"] == pytest.approx(0.1)
 
 
-def test_zoo_screen7_reads_runs_of_its_own_spec() -> None:
-    """zoo_screen7 runs nothing: each task's spec of its candidate must be, key for key, that of the variant its
-    decision script reads there (zoo_screen5, zoo_screen6 or zoo_swimmer), or the decision would read another
-    experiment."""
-    spec = importlib.util.spec_from_file_location("zoo_screen7_decide", REPO / "benchmarks/results/zoo_screen7/decide.py")
+@pytest.mark.parametrize(("grid_name", "reads_all"), [("zoo_screen7", True), ("zoo_screen8", False)])
+def test_a_screen_reads_runs_of_its_own_spec(grid_name: str, reads_all: bool, tmp_path: Path) -> None:
+    """zoo_screen7 runs nothing (its grid lists the five tasks it reads), zoo_screen8 runs three of its five tasks:
+    on each task its decision script reads from another grid (zoo_screen4, zoo_screen5, zoo_screen6 or
+    zoo_swimmer), the candidate's spec must be, key for key, that of the variant read there, or the decision would
+    read another experiment; and zoo_screen8 does not list a task it reads elsewhere."""
+    spec = importlib.util.spec_from_file_location(
+        f"{grid_name}_decide", REPO / "benchmarks" / "results" / grid_name / "decide.py"
+    )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    _, candidate = load_grid(REPO / "benchmarks" / "grids" / "zoo_screen7.yml", seeds=[0])
-    for run in candidate:
-        grid, variant = module.SOURCES[(run.variant, run.env_id)]
+    grid = yaml.safe_load((REPO / "benchmarks" / "grids" / f"{grid_name}.yml").read_text())
+    own_envs = set(grid["envs"])
+    grid["envs"] = sorted({env for _, env in module.SOURCES} | own_envs)  # the tasks it reads elsewhere too
+    (tmp_path / f"{grid_name}.yml").write_text(yaml.safe_dump(grid))
+    _, candidate = load_grid(tmp_path / f"{grid_name}.yml", seeds=[0])
+    read_elsewhere = [run for run in candidate if (run.variant, run.env_id) in module.SOURCES]
+    assert read_elsewhere
+    assert (len(read_elsewhere) == len(candidate)) if reads_all else not own_envs & {run.env_id for run in read_elsewhere}
+    for run in read_elsewhere:
+        grid_read, variant = module.SOURCES[(run.variant, run.env_id)]
         _, (source,) = load_grid(
-            REPO / "benchmarks" / "grids" / f"{grid}.yml", envs=[run.env_id], seeds=[0], variants=[variant]
+            REPO / "benchmarks" / "grids" / f"{grid_read}.yml", envs=[run.env_id], seeds=[0], variants=[variant]
         )
         assert (source.algo, source.n_timesteps, source.eval_freq, source.n_eval_episodes) == (
             run.algo,
@@ -266,4 +277,4 @@ def test_zoo_screen7_reads_runs_of_its_own_spec() -> None:
             run.n_eval_episodes,
         )
         assert source.hyperparams == run.hyperparams, run.env_id
-    assert {run.env_id for run in candidate} == {env for _, env in module.SOURCES}
+    assert {run.env_id for run in candidate} == set(module.TASKS)

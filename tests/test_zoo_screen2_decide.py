@@ -2,7 +2,7 @@
 from zoo_confirm, the candidates from zoo_screen2, and the replacement clause picks as the grid's rule says. Also
 zoo_screen3's to zoo_screen6's (benchmarks/results/zoo_screen{3,4,5,6}/decide.py), the same rule with their
 candidates (zoo_screen5's decides its candidate jointly with zoo_screen4's; zoo_screen6's reads its Swimmer runs from
-zoo_swimmer and needs 4 passes of 5)."""
+zoo_swimmer and needs 4 passes of 5); and zoo_screen8's, whose candidate challenges zoo_screen5's choice."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ SCRIPT3 = REPO / "benchmarks/results/zoo_screen3/decide.py"
 SCRIPT4 = REPO / "benchmarks/results/zoo_screen4/decide.py"
 SCRIPT5 = REPO / "benchmarks/results/zoo_screen5/decide.py"
 SCRIPT6 = REPO / "benchmarks/results/zoo_screen6/decide.py"
+SCRIPT8 = REPO / "benchmarks/results/zoo_screen8/decide.py"
 
 
 def run_script(
@@ -57,6 +58,7 @@ def write(
                 "offppo_zoo_ppo_steps": "zoo_screen5",
                 "offppo_zoo_geppo_steps": "zoo_screen6",
                 "offppo_zoo_geppo_clip": "zoo_swimmer",
+                "offppo_zoo_passes_cap": "zoo_screen8",
             }.get(variant, "zoo_screen2")
             for k in range(3):
                 if skip == (variant, k):
@@ -214,3 +216,45 @@ def test_zoo_screen6_reads_swimmer_from_zoo_swimmer_and_needs_four_passes(
     out = run_script(missing, monkeypatch, capsys, SCRIPT6)
     assert "| Swimmer-v4 | offppo_zoo_geppo_steps (zoo_swimmer/offppo_zoo_geppo_clip) | not finished |" in out
     assert "Not decided: runs missing." in out
+
+
+def test_zoo_screen8_stops_on_swimmer_then_challenges_zoo_screen5s_choice_passes_first(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Swimmer first: failing there, nothing else is waited for. Otherwise zoo_screen5's joint rule chooses
+    (offppo_zoo_ppo_steps: 4 passes, geometric mean 1.204, against offppo_zoo_passes' 4 and 0.940), and the
+    candidate (Walker2d and HalfCheetah read from offppo_zoo_passes) replaces it with 5 passes despite a smaller
+    geometric mean (1.100), and not with 4 and a smaller one."""
+    stop = tmp_path / "stop"
+    write(stop, {"ppo_zoo": 1.0, "offppo_zoo_passes_cap": 0.5}, envs=("Swimmer-v4",))
+    out = run_script(stop, monkeypatch, capsys, SCRIPT8)
+    assert "does not pass on Swimmer-v4 (seeds 0-2: mean evaluation -50.0%, final -50.0%" in out
+    assert "the grid stops" in out and "joint" not in out
+
+    scale = {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_ppo_steps": 1.5, "offppo_zoo_passes": 1.1}
+    swimmer_low = {("Swimmer-v4", "offppo_zoo_ppo_steps"): 1 / 3, ("Swimmer-v4", "offppo_zoo_passes"): 0.5 / 1.1}
+    five = tmp_path / "five"
+    write(five, scale, envs=TASKS5, task_scale=swimmer_low)
+    write(five, {"offppo_zoo_passes_cap": 1.1}, envs=("Hopper-v4", "Ant-v4", "Swimmer-v4"))
+    out = run_script(five, monkeypatch, capsys, SCRIPT8)
+    assert "replaces offppo_zoo: offppo_zoo_ppo_steps" in out  # zoo_screen5's joint rule, printed first
+    assert "| Walker2d-v4 | offppo_zoo_passes_cap (zoo_screen4/offppo_zoo_passes) | 1760 (1760, 1760, 1760) |" in out
+    assert "offppo_zoo_ppo_steps: passes on 4 of 5 tasks, geometric mean ratio 1.204" in out
+    assert "offppo_zoo_passes_cap: passes on 5 of 5 tasks, geometric mean ratio 1.100" in out
+    assert "replaces offppo_zoo_ppo_steps: offppo_zoo_passes_cap" in out
+
+    four = tmp_path / "four"
+    write(four, scale, envs=TASKS5, task_scale=swimmer_low)
+    write(
+        four,
+        {"offppo_zoo_passes_cap": 1.1},
+        envs=("Hopper-v4", "Ant-v4", "Swimmer-v4"),
+        task_scale={("Ant-v4", "offppo_zoo_passes_cap"): 0.5 / 1.1},
+    )
+    out = run_script(four, monkeypatch, capsys, SCRIPT8)
+    assert "offppo_zoo_passes_cap: passes on 4 of 5 tasks" in out and "offppo_zoo_ppo_steps stays" in out
+
+    waiting = tmp_path / "waiting"
+    write(waiting, {"ppo_zoo": 1.0, "offppo_zoo_passes_cap": 1.1}, envs=("Swimmer-v4",))
+    out = run_script(waiting, monkeypatch, capsys, SCRIPT8)
+    assert "Not decided: zoo_screen5's joint rule is waiting for runs." in out
