@@ -98,3 +98,23 @@ def test_an_existing_destination_is_never_overwritten(source: Path, tmp_path: Pa
         adopt_runs.adopt(dest, "cand", ("screen", "ppo"), results)
     with pytest.raises(ValueError, match="source: expected GRID/VARIANT"):
         adopt_runs.main([str(dest), "cand", "--source", "screen", "--results", str(results)])
+
+
+def test_the_committed_adopted_runs_are_their_sources_under_their_grids_spec() -> None:
+    """Every run folder in benchmarks/results that a grid adopted (zoo_confirm's offppo_zoo_passes seeds 0-2, from
+    zoo_screen4, issue 39) holds its source's experiment and result digests, and its grid file still specifies it."""
+    results = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+    adopted = sorted(results.rglob("adopted.json"))
+    assert adopted
+    for path in adopted:
+        run_dir, info = path.parent, storage.read_json(path)
+        src = results / info["from"]
+        stored, source = storage.read_json(run_dir / "spec.json"), storage.read_json(src / "spec.json")
+        unfiled = {k: v for k, v in stored.items() if k not in adopt_runs.FILING_FIELDS}
+        assert unfiled == {k: v for k, v in source.items() if k not in adopt_runs.FILING_FIELDS}, run_dir
+        assert storage.read_json(run_dir / "done.json")["sha256"] == storage.read_json(src / "done.json")["sha256"]
+        grid_file = results.parent / "grids" / f"{stored['grid']}.yml"
+        where = {"variants": [stored["variant"]], "envs": [stored["env_id"]], "seeds": [stored["seed"]]}
+        _, (spec,) = grid_spec.load_grid(grid_file, **where)
+        assert not training.different_experiment_fields(stored, spec.to_dict()), run_dir
+        assert storage.run_status(run_dir)[0] == "done"

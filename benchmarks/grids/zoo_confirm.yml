@@ -52,4 +52,12 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+  # zoo_screen5's joint choice, added at 18:05 UTC on 2026-12-21 by the amendment above: zoo_screen4's candidate
+  # (PPO's passes per sample) passes on 4 of 5 tasks with a geometric mean of 0.892 against offppo_zoo's 0.706, and
+  # zoo_screen5's own can no longer reach the 3 passes it needs (Walker2d's final -8.6%, Swimmer, and a collapse on
+  # Ant seed 1), whatever its unfinished seeds give. Its seeds 0-2 are zoo_screen4's runs, adopted.
+  offppo_zoo_passes:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
 efficiency_target: zoo_confirm/ppo_zoo

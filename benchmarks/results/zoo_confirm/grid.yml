@@ -18,6 +18,17 @@
 #   recommended configuration stays reachable through -conf. If it misses, the notes explain why from the
 #   diagnostics (KL, TV, std, rate, ESS) and the next rule is screened.
 #   python -m benchmarks.runner benchmarks/grids/zoo_confirm.yml --jobs 2
+#
+# Amendment, written 2026-12-21 at 16:34 UTC, before zoo_screen5's joint rule or zoo_screen7's rule had decided
+# (some of their seeds 0-2 known; their notes list which): how a screen's candidate that "replaces offppo_zoo"
+# enters this grid, since those screens ran at this grid's protocol (1M steps, seeds 0-2).
+# - It is added below as a variant of its screen name, its spec key for key the screen's (tested), and judged by
+#   the rule above unchanged, in offppo_zoo's place: python benchmarks/results/zoo_confirm/decide.py --candidate
+#   NAME. offppo_zoo's runs stay here as the earlier candidate's.
+# - Its seeds 0-2 are the screen's runs, adopted (python -m benchmarks.adopt_runs: same spec, same seeds; a rerun
+#   here would repeat them, tests/test_adopt_runs.py); seeds 3-4 run here.
+# - Because the screen chose it on seeds 0-2, the notes also give seeds 3-4 alone against ppo_zoo's seeds 3-4 (per
+#   task, the seed-mean mean evaluation and final return) and say where they disagree with the rule's verdict.
 name: zoo_confirm
 paper_table: false
 description: >-
@@ -41,4 +52,12 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+  # zoo_screen5's joint choice, added at 18:05 UTC on 2026-12-21 by the amendment above: zoo_screen4's candidate
+  # (PPO's passes per sample) passes on 4 of 5 tasks with a geometric mean of 0.892 against offppo_zoo's 0.706, and
+  # zoo_screen5's own can no longer reach the 3 passes it needs (Walker2d's final -8.6%, Swimmer, and a collapse on
+  # Ant seed 1), whatever its unfinished seeds give. Its seeds 0-2 are zoo_screen4's runs, adopted.
+  offppo_zoo_passes:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_sample}
 efficiency_target: zoo_confirm/ppo_zoo

@@ -43,6 +43,20 @@
 # replay, to about PPO's. zoo_screen chose PPO's clip at 300k on three other tasks; Swimmer was not among them.
 # Reading, on seeds 0-2 against ppo_zoo's seeds 0-2: as offppo_zoo_m2's, and beside it its seed-median std at 1M
 # against ppo_zoo's (at least 0.6 of it: the clip is what lets the std fall).
+#
+# Fourth and fifth variants, added at 17:28 UTC the same day, before any of their runs, when every 2-3-rollout rule
+# run on Swimmer had trailed ppo_zoo: the nearest, offppo_zoo_geppo_clip (clip 0.1 at PPO's Adam steps), by -12.9%
+# in mean evaluation and -8.6% in final return, with a late KL a third of PPO's (0.003 against 0.010), and
+# zoo_screen8's clip 0.1 at a third of PPO's Adam steps by -52% / -41%. Both ask whether more movement per rollout,
+# under a clip that keeps the replay's oldest data near, reaches PPO:
+# - offppo_zoo_m2_clip: a two-rollout replay at PPO's Adam steps (as offppo_zoo_m2) with GePPO's clip scaling
+#   (2 / (M + 1): the clip 0.133);
+# - offppo_zoo_geppo_clip_epochs: offppo_zoo_geppo_clip with PPO's n_epochs (10) in every update (epochs
+#   "per_update"), so three times PPO's Adam steps per rollout at the clip 0.1.
+# Reading, on seeds 0-2 against ppo_zoo's seeds 0-2: a variant that passes by the screens' per-task test (no
+# collapse, seed-mean mean evaluation above ppo_zoo's, seed-mean final at most 5% below) becomes the candidate of a
+# five-task screen (its rule written before its runs). If neither does, the notes record that no replay of 2-3
+# rollouts run here (clips 0.1-0.2, a third of to three times PPO's Adam steps) matches PPO on Swimmer.
 #   python -m benchmarks.runner benchmarks/grids/zoo_swimmer.yml --jobs 2
 #   python -m benchmarks.seed_table zoo_swimmer/offppo_zoo_m1 zoo_confirm/ppo_zoo --envs Swimmer-v4 --seeds 0 1 2
 name: zoo_swimmer
@@ -50,8 +64,9 @@ paper_table: false
 description: >-
   Swimmer-v4 at 1M steps, seeds 0-2: the zoo's tuned PPO entry converted with a one-rollout replay
   (offppo_zoo_m1), a two-rollout replay at PPO's steps (offppo_zoo_m2) and a 3-rollout one with GePPO's clip
-  scaling (offppo_zoo_geppo_clip), against zoo_confirm's ppo_zoo; is the std's fall under reuse on Swimmer the
-  replay's, and what limits it?
+  scaling (offppo_zoo_geppo_clip), then that clip on two rollouts (offppo_zoo_m2_clip) and with three times
+  PPO's Adam steps (offppo_zoo_geppo_clip_epochs), against zoo_confirm's ppo_zoo; is the std's fall under reuse on
+  Swimmer the replay's, and what limits it?
 hyperparams_dir: rl_zoo3
 envs: [Swimmer-v4]
 seeds: [0, 1, 2]
@@ -72,5 +87,13 @@ variants:
     algo: offppo
     hyperparams: ppo
     from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_size, clip_scale: geppo, lr_adaptation: null, advantage: gae, epochs: per_sample}
+  offppo_zoo_m2_clip:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 2, minibatches: fixed_size, clip_scale: geppo, lr_adaptation: null, advantage: gae, epochs: per_sample}
+  offppo_zoo_geppo_clip_epochs:
+    algo: offppo
+    hyperparams: ppo
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_size, clip_scale: geppo, lr_adaptation: null, advantage: gae, epochs: per_update}
 reference:
   zoo_confirm: [ppo_zoo]
