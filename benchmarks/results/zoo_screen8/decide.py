@@ -28,8 +28,8 @@ JOINT = (("zoo_screen5", "offppo_zoo_ppo_steps"), ("zoo_screen4", "offppo_zoo_pa
 def main() -> None:
     swimmer = seed_stats(RESULTS, CANDIDATE[0], "Swimmer-v4", CANDIDATE[1])
     reference = seed_stats(RESULTS, REFERENCE[0], "Swimmer-v4", REFERENCE[1])
-    if swimmer is not None and reference is not None and not task_pass(reference, swimmer)[0]:
-        mean, final = task_pass(reference, swimmer)[1] - 1, swimmer[:, 1].mean() / reference[:, 1].mean() - 1
+    if swimmer is not None and reference is not None and not (verdict := task_pass(reference, swimmer))[0]:
+        mean, final = verdict[1] - 1, swimmer[:, 1].mean() / reference[:, 1].mean() - 1
         print(
             f"{CANDIDATE[1]} does not pass on Swimmer-v4 (seeds 0-2: mean evaluation {mean:+.1%},"
             f" final {final:+.1%} against ppo_zoo's, {int(swimmer[:, 2].sum())} collapsed): by the grid's order it does"
