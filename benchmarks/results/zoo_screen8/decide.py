@@ -8,6 +8,7 @@ does not qualify and nothing else is waited for. Otherwise it replaces the choic
 more passes than the choice, or as many and a larger geometric mean of the mean-evaluation ratios.
 """
 
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -21,8 +22,20 @@ SOURCES = {
     ("offppo_zoo_passes_cap", "Walker2d-v4"): ("zoo_screen4", "offppo_zoo_passes"),
     ("offppo_zoo_passes_cap", "HalfCheetah-v4"): ("zoo_screen4", "offppo_zoo_passes"),
 }
-#: zoo_screen5's joint rule: its candidates and its count (benchmarks/results/zoo_screen5/decide.py).
-JOINT = (("zoo_screen5", "offppo_zoo_ppo_steps"), ("zoo_screen4", "offppo_zoo_passes"))
+
+
+def _joint_candidates() -> tuple[tuple[str, str], ...]:
+    """zoo_screen5's joint rule's candidates, read from its own script so that the two cannot drift apart."""
+    script = Path(__file__).resolve().parents[1] / "zoo_screen5" / "decide.py"
+    spec = importlib.util.spec_from_file_location("zoo_screen5_decide", script)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return tuple(module.CANDIDATES)
+
+
+#: zoo_screen5's joint rule: its candidates (its count, 3 passes, is in main()).
+JOINT = _joint_candidates()
 
 
 def main() -> None:
