@@ -25,20 +25,24 @@ decide = load_decide()
 
 
 def write(
-    root: Path, ant_candidate_scale: float = 1.0, skip: tuple[str, str, int] | None = None, candidate: str = "offppo_zoo"
+    root: Path,
+    ant_candidate_scale: float = 1.0,
+    skip: tuple[str, str, int] | None = None,
+    candidate: str = "offppo_zoo",
+    scaled: tuple[str, ...] = ("Ant-v4",),
 ) -> None:
     """Seeds 0-4 of both variants on the five tasks, 11 evaluations 100k apart (0 to 1M).
 
     - ppo_zoo seed k: 300 i + k at 100k i (final, the mean of the last five: 2400 + k; IQM over seeds 2402);
-    - offppo_zoo seed k: min(1000 i, 5000) + k, times ``ant_candidate_scale`` on Ant-v4. Its seed-IQM curve's five-
-      evaluation average first reaches 2402 at 500k (mean of 1002 ... 5002 = 3002; at 400k it is 2002): ratio 2.0. It
-      is at 3000 from 300k on, in every seed; ppo_zoo reaches it at 1M (3000 + k).
+    - offppo_zoo seed k: min(1000 i, 5000) + k, times ``ant_candidate_scale`` on the tasks in ``scaled``. Its
+      seed-IQM curve's five-evaluation average first reaches 2402 at 500k (mean of 1002 ... 5002 = 3002; at 400k it
+      is 2002): ratio 2.0. It is at 3000 from 300k on, in every seed; ppo_zoo reaches it at 1M (3000 + k).
     """
     for env_id in decide.TASKS:
         for k in decide.SEEDS:
             if skip != (env_id, "ppo_zoo", k):
                 fake_run(root, "zoo_confirm", env_id, "ppo_zoo", k, [300.0 * i + k for i in range(11)], STEP, done=True)
-            scale = ant_candidate_scale if env_id == "Ant-v4" else 1.0
+            scale = ant_candidate_scale if env_id in scaled else 1.0
             curve = [scale * min(1000.0 * i, 5000.0) + k for i in range(11)]
             fake_run(root, "zoo_confirm", env_id, candidate, k, curve, STEP, done=True)
 
@@ -85,3 +89,33 @@ def test_the_rule_judges_a_named_candidate_in_offppo_zoos_place(tmp_path: Path, 
     assert "Decision: offppo_zoo_next does not win by the rule." in out
     decide.main([str(tmp_path), "--reps", "50"])  # offppo_zoo has no runs here: nothing to judge yet
     assert "Decision: pending (not all runs finished)." in capsys.readouterr().out
+
+
+def test_the_held_out_seeds_decide_from_ppo_hyperparams_defaults(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The second amendment: the screens' per-task test on seeds 3-4 alone, at least 3 passes of 5. Seeds 3-4 of
+    ppo_zoo: mean evaluation 1500 + k (seed mean 1503.5), final 2403.5; of the candidate 3639.9 and 5003.5, and at
+    0.4 times 1458.0 and 2003.5: below ppo_zoo's mean evaluation, so no pass."""
+    four = tmp_path / "four"
+    write(four, ant_candidate_scale=0.4, candidate="offppo_zoo_next")
+    decide.main([str(four), "--reps", "50", "--candidate", "offppo_zoo_next"])
+    out = capsys.readouterr().out
+    assert "| Hopper-v4 | 1504 / 2404 | 3640 / 5004 | 0 | yes |" in out
+    assert "| Ant-v4 | 1504 / 2404 | 1458 / 2004 | 0 | no |" in out
+    assert "held-out seeds: holds (4 so far)." in out
+    assert "from_ppo_hyperparams' defaults (the second amendment): become offppo_zoo_next's arguments." in out
+
+    two = tmp_path / "two"
+    write(two, ant_candidate_scale=0.4, candidate="offppo_zoo_next", scaled=("Ant-v4", "Hopper-v4", "Swimmer-v4"))
+    decide.main([str(two), "--reps", "50", "--candidate", "offppo_zoo_next"])
+    out = capsys.readouterr().out
+    assert "held-out seeds: fails (2 so far)." in out
+    assert "from_ppo_hyperparams' defaults (the second amendment): stay offppo_zoo's." in out
+
+    pending = tmp_path / "pending"
+    write(pending, candidate="offppo_zoo_next", skip=("Walker2d-v4", "ppo_zoo", 4))
+    decide.main([str(pending), "--reps", "50", "--candidate", "offppo_zoo_next"])
+    out = capsys.readouterr().out
+    assert "| Walker2d-v4 | not finished | | | |" in out and "held-out seeds: pending (4 so far)." in out
+    assert "from_ppo_hyperparams' defaults" not in out
+    decide.main([str(pending), "--reps", "50"])  # offppo_zoo itself: no held-out test
+    assert "Held-out" not in capsys.readouterr().out

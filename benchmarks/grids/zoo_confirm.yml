@@ -29,6 +29,18 @@
 #   here would repeat them, tests/test_adopt_runs.py); seeds 3-4 run here.
 # - Because the screen chose it on seeds 0-2, the notes also give seeds 3-4 alone against ppo_zoo's seeds 3-4 (per
 #   task, the seed-mean mean evaluation and final return) and say where they disagree with the rule's verdict.
+#
+# Second amendment, written 2026-12-21 at 18:50 UTC, before any seed 3 or 4 run of this grid: what the screens'
+# candidate changes if it does not win. The rule above cannot be won by any conversion that keeps the zoo's Hopper
+# entry (its threshold clause; notes.md, "out of reach", 25 runs), so a win is not expected. Its consequence stays as
+# written for hyperparams/offppo.yml's MuJoCo entries. For sb3_offppo.from_ppo_hyperparams' own defaults (today
+# offppo_zoo's arguments, which fall on Ant on all three seeds), the held-out seeds decide:
+# - The defaults become offppo_zoo_passes' arguments (epochs="per_sample") if, on seeds 3-4 against ppo_zoo's seeds
+#   3-4, it passes the screens' per-task test (benchmarks.screen_rule.task_pass: no seed collapsed, seed-mean mean
+#   evaluation above ppo_zoo's, seed-mean final at most 5% below) on at least 3 of the 5 tasks, the number zoo_screen5's
+#   joint rule asked of it on seeds 0-2. Otherwise they stay, and the notes say so.
+# - decide.py --candidate offppo_zoo_passes prints this test and its verdict ("pending" while a seed 3-4 run of either
+#   variant is unfinished).
 name: zoo_confirm
 paper_table: false
 description: >-

@@ -2,7 +2,8 @@
 
 Run from the repository root: ``python benchmarks/results/zoo_confirm/decide.py [results] [--reps N] [--candidate
 VARIANT]``; ``--candidate`` applies the same rule to a screen's candidate that replaced offppo_zoo (the grid file's
-amendment of 2026-12-21). It prints, per
+amendment of 2026-12-21), and then prints the second amendment's held-out test on its seeds 3-4, which decides
+``from_ppo_hyperparams``' defaults. It prints, per
 task, the finished seeds of each variant and every quantity the rule names, then each clause with its verdict; a
 clause whose tasks are not all finished (seeds 0-4 of both variants) reads "pending", with what the finished seeds
 say so far. The quantities are computed as the report computes them:
@@ -29,7 +30,8 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for the report's own statistics
 from benchmarks import efficiency
-from benchmarks.stats import THRESHOLDS, iqm_with_ci, task_of, time_to_threshold
+from benchmarks.screen_rule import task_pass
+from benchmarks.stats import THRESHOLDS, iqm_with_ci, screen_scores, seed_scores, task_of, time_to_threshold
 from benchmarks.storage import read_json
 
 GRID = "zoo_confirm"
@@ -38,6 +40,8 @@ THRESHOLD_TASKS = ("Hopper-v4", "HalfCheetah-v4", "Walker2d-v4")
 SEEDS = tuple(range(5))
 REFERENCE, CANDIDATE = "ppo_zoo", "offppo_zoo"
 BUDGET = 1_000_000
+HELD_OUT = (3, 4)  # the seeds a screen's candidate was not chosen on (the grid file's amendments)
+HELD_OUT_PASSES = 3  # the second amendment: passes needed on HELD_OUT for from_ppo_hyperparams' defaults
 
 
 def finished(results: Path, env_id: str, variant: str) -> list[dict]:
@@ -94,6 +98,34 @@ def fmt(ci: tuple[float, float, float] | None) -> str:
 def clause(name: str, complete: bool, holds: bool, detail: str) -> bool | None:
     verdict = ("holds" if holds else "fails") if complete else f"pending (so far it {'holds' if holds else 'fails'})"
     print(f"- {name}: {verdict}. {detail}")
+    return holds if complete else None
+
+
+def held_out(results: Path, candidate: str) -> bool | None:
+    """The second amendment's test: the screens' per-task test (:func:`benchmarks.screen_rule.task_pass`) on seeds
+    3-4 alone, the candidate's against ppo_zoo's; prints a row per task and the verdict on from_ppo_hyperparams'
+    defaults. Returns whether it holds, ``None`` while a seed 3-4 run of either variant is unfinished."""
+    print(f"\nHeld-out seeds {', '.join(map(str, HELD_OUT))} alone (the grid file's amendments; seed means):\n")
+    print(f"| task | ppo_zoo mean evaluation / final | {candidate} | collapsed | passes |")
+    print("|---|---|---|---|---|")
+    passes, complete = 0, True
+    for env_id in TASKS:
+        scores = [seed_scores(results, GRID, env_id, v, HELD_OUT) for v in (REFERENCE, candidate)]
+        if scores[0] is None or scores[1] is None:
+            complete = False
+            print(f"| {env_id} | not finished | | | |")
+            continue
+        reference, stats = screen_scores(scores[0]), screen_scores(scores[1])
+        passed = task_pass(reference, stats)[0]
+        passes += passed
+        cells = [f"{s[:, 0].mean():.0f} / {s[:, 1].mean():.0f}" for s in (reference, stats)]
+        print(f"| {env_id} | {cells[0]} | {cells[1]} | {int(stats[:, 2].sum())} | {'yes' if passed else 'no'} |")
+    holds = passes >= HELD_OUT_PASSES
+    verdict = ("holds" if holds else "fails") if complete else "pending"
+    print(f"\n- passes on >= {HELD_OUT_PASSES} of {len(TASKS)} tasks on the held-out seeds: {verdict} ({passes} so far).")
+    if complete:
+        change = f"become {candidate}'s arguments" if holds else "stay offppo_zoo's"
+        print(f"\nfrom_ppo_hyperparams' defaults (the second amendment): {change}.")
     return holds if complete else None
 
 
@@ -209,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         print("\nDecision: pending (not all runs finished).")
     else:
         print(f"\nDecision: {candidate} {'wins' if all(verdicts) else 'does not win'} by the rule.")
+    if candidate != CANDIDATE:
+        held_out(args.results, candidate)
     return 0
 
 
