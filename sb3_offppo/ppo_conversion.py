@@ -107,8 +107,10 @@ def from_ppo_hyperparams(
 ) -> dict[str, Any]:
     """
     An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring). The
-    defaults are what zoo_screen chose by its rule (``benchmarks/results/zoo_screen/notes.md``; zoo_confirm is
-    confirming it): 3 rollouts, PPO's minibatch count, PPO's clip range, the entry's rate and GAE's advantage.
+    defaults are what zoo_screen chose by its rule (``benchmarks/results/zoo_screen/notes.md``): 3 rollouts, PPO's
+    minibatch count, PPO's clip range, the entry's rate and GAE's advantage. With the zoo's Ant entry they fall (3 of
+    3 seeds at 1M); the later screens chose ``epochs="per_sample"``, and zoo_confirm's held-out seeds decide whether
+    it becomes the default (``benchmarks/grids/zoo_confirm.yml``, second amendment).
 
     :param entry: a PPO entry in rl-zoo3's format (``hyperparams/ppo.yml``'s value for one env); not modified
     :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)
