@@ -46,3 +46,17 @@ def test_new_final_models_stay_out_of_git_except_where_a_documented_command_load
         ["git", "ls-files", "benchmarks/results/reuse_confirm"], cwd=REPO, capture_output=True, text=True, check=True
     ).stdout.split()
     assert any(path.endswith("/final_model.zip") for path in tracked)
+
+
+def test_every_grid_file_has_a_row_in_the_benchmarks_guide() -> None:
+    """A user looks a grid up in ``benchmarks/README.md``'s table (what it asked, how to run it); a grid added
+    without a row there is one they cannot find."""
+    guide = (REPO / "benchmarks" / "README.md").read_text()
+    rows = {
+        name
+        for line in guide.splitlines()
+        if line.startswith("| `")
+        for name in re.findall(r"`([\w.]+\.yml)`", line.split("|")[1])
+    }
+    missing = sorted(path.name for path in (REPO / "benchmarks" / "grids").glob("*.yml") if path.name not in rows)
+    assert not missing, f"grids without a row in benchmarks/README.md: {missing}"
