@@ -4,7 +4,10 @@ The scores are the decision rules' own (:func:`benchmarks.stats.seed_scores` and
 the mean of all evaluation returns, the final return (mean of the last five), the best evaluation and whether the run
 collapsed (diverged, or a final below half its best evaluation). Beside them, from the run's ``updates.csv``: the
 policy's std at the updates that end 20%, 50% and 100% of the run's updates, the median exact KL(pi_old || pi_new)
-over the last 20% of the updates, and the training steps/s of ``done.json``. Seeds not finished are listed with the
+over the last 20% of the updates, and the training steps/s of ``done.json``. (The report's late KL,
+:func:`benchmarks.stats.update_diagnostics`, takes the updates from 80% of the budget's steps on: the same updates
+but for one at the edge, a last-digit difference on about a third of the zoo runs. The notes' tables were made with
+this one, so it stays.) Seeds not finished are listed with the
 steps they reached. The numbers inform the notes; the decision is each grid's ``decide.py``.
 
     python -m benchmarks.seed_table [--results benchmarks/results] [--seeds 0 1 2] [--envs ...] GRID/VARIANT ...
