@@ -10,7 +10,7 @@ all of them to ``THROUGHPUT.md``):
   between repetitions) so both see the same machine load; median of the repetitions and the
   ratio OffPolicyPPO/PPO. Settings: the paper's (1024 steps, batch 32, 10 epochs, 64-64 tanh)
   and SB3 PPO's defaults (2048 steps, batch 64, 10 epochs, 64-64 tanh); OffPolicyPPO with a
-  4-rollout replay, once with ``sampling='uniform'`` (K samples per update, the default: PPO's
+  4-rollout replay, once with ``sampling='uniform'`` (K samples per update: PPO's
   gradient work, so the ratio is the overhead) and once with ``sampling='all'`` (up to 4K samples
   per update). Each measurement times whole ``learn``
   iterations (collection and update) after a warm-up that fills the replay (one iteration for PPO).

@@ -1,6 +1,6 @@
 # PPO (Stable-Baselines3) hyperparameters for the comparison with OffPolicyPPO, in the RL Zoo's
-# format; used by default for `python train.py --algo ppo` (and `offppo-train --algo ppo`) on
-# the envs listed here. Other envs fall back to rl-zoo3's own ppo.yml.
+# format; opt-in: `python train.py --algo ppo --env ENV -conf hyperparams/ppo.yml` (or
+# `offppo-train`). Without `-conf`, `--algo ppo` reads rl-zoo3's own ppo.yml, as in the zoo.
 
 # === MuJoCo: the apples-to-apples baseline ===
 # Exactly the settings of hyperparams/offppo_paper.yml, i.e. the Off-Policy PPO paper's (Meng et al.,

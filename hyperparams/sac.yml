@@ -1,6 +1,6 @@
 # SAC (Stable-Baselines3) hyperparameters for the comparison with OffPolicyPPO, in the RL Zoo's
-# format; used by default for `python train.py --algo sac` (and `offppo-train --algo sac`) on
-# the envs listed here. Other envs fall back to rl-zoo3's own sac.yml.
+# format; opt-in: `python train.py --algo sac --env ENV -conf hyperparams/sac.yml` (or
+# `offppo-train`). Without `-conf`, `--algo sac` reads rl-zoo3's own sac.yml, as in the zoo.
 
 # === MuJoCo ===
 # rl-zoo3 2.9.2 hyperparams/sac.yml, section "Mujoco Envs", unchanged: SB3's SAC defaults (256-256

@@ -1,6 +1,6 @@
 # TD3 (Stable-Baselines3) hyperparameters for the comparison with OffPolicyPPO, in the RL Zoo's
-# format; used by default for `python train.py --algo td3` (and `offppo-train --algo td3`) on
-# the envs listed here. Other envs fall back to rl-zoo3's own td3.yml.
+# format; opt-in: `python train.py --algo td3 --env ENV -conf hyperparams/td3.yml` (or
+# `offppo-train`). Without `-conf`, `--algo td3` reads rl-zoo3's own td3.yml, as in the zoo.
 
 # === MuJoCo ===
 # rl-zoo3 2.9.2 hyperparams/td3.yml, section "Mujoco Envs", unchanged (the Swimmer entry is

@@ -5,7 +5,7 @@ The zoo is not forked. :func:`register` adds OffPolicyPPO to the zoo's registrie
 zoo reads at run time (``ALGOS`` for argparse's ``--algo`` choices and model classes,
 ``HYPERPARAMS_SAMPLER``/``HYPERPARAMS_CONVERTER`` for ``-optimize`` and ``--trial-id``), and
 makes the zoo's ``train()`` build :class:`ExperimentManager` below, a subclass of the zoo's that
-changes two things:
+changes three things:
 
 - the default hyperparameter file of ``--algo offppo``: ``hyperparams/offppo.yml`` shipped with this
   package. Every other algorithm (``ppo``, ``sac``, ``td3``, ...) reads the zoo's own file, as a zoo
