@@ -1,7 +1,7 @@
 SHELL := /bin/bash
 PYTHON ?= python
-# torch is pinned to the CPU build that lies on the development machines' disk; an unpinned
-# torch would pull a CUDA build of several GB.
+# torch is pinned to the version whose CPU wheel lies on the development machines' disk (pip's find-links); an
+# unpinned torch would pull a CUDA build of several GB. Elsewhere install the CPU build first (install.md).
 TORCH ?= torch==2.13.0
 PYTEST_ARGS ?=
 
