@@ -60,3 +60,9 @@ def test_every_grid_file_has_a_row_in_the_benchmarks_guide() -> None:
     }
     missing = sorted(path.name for path in (REPO / "benchmarks" / "grids").glob("*.yml") if path.name not in rows)
     assert not missing, f"grids without a row in benchmarks/README.md: {missing}"
+
+
+def test_the_readme_stays_a_few_minutes_of_reading() -> None:
+    """Issue 40's limit: the README stays under 10,000 characters (lab notes belong in the grids' notes.md)."""
+    characters = len((REPO / "README.md").read_text(encoding="utf-8"))
+    assert characters < 10_000, f"README.md has {characters} characters"
