@@ -25,10 +25,10 @@ REFERENCE = ("zoo_confirm", "ppo_zoo")
 INCUMBENT = ("zoo_confirm", "offppo_zoo")
 
 
-def seed_stats(results: Path, grid: str, env_id: str, variant: str) -> np.ndarray | None:
-    """``[seed, (mean evaluation, final return, collapsed)]`` over :data:`SEEDS`, or ``None`` while a seed is
-    unfinished."""
-    scores = seed_scores(results, grid, env_id, variant, SEEDS)
+def seed_stats(results: Path, grid: str, env_id: str, variant: str, seeds: Sequence[int] = SEEDS) -> np.ndarray | None:
+    """``[seed, (mean evaluation, final return, collapsed)]`` over ``seeds`` (the screens': :data:`SEEDS`), or
+    ``None`` while a seed is unfinished."""
+    scores = seed_scores(results, grid, env_id, variant, seeds)
     return None if scores is None else screen_scores(scores)
 
 

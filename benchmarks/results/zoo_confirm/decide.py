@@ -30,8 +30,8 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3]))  # the repository root, for the report's own statistics
 from benchmarks import efficiency
-from benchmarks.screen_rule import task_pass
-from benchmarks.stats import THRESHOLDS, iqm_with_ci, screen_scores, seed_scores, task_of, time_to_threshold
+from benchmarks.screen_rule import seed_stats, task_pass
+from benchmarks.stats import THRESHOLDS, iqm_with_ci, task_of, time_to_threshold
 from benchmarks.storage import read_json
 
 GRID = "zoo_confirm"
@@ -110,12 +110,11 @@ def held_out(results: Path, candidate: str) -> bool | None:
     print("|---|---|---|---|---|")
     passes, complete = 0, True
     for env_id in TASKS:
-        scores = [seed_scores(results, GRID, env_id, v, HELD_OUT) for v in (REFERENCE, candidate)]
-        if scores[0] is None or scores[1] is None:
+        reference, stats = (seed_stats(results, GRID, env_id, v, HELD_OUT) for v in (REFERENCE, candidate))
+        if reference is None or stats is None:
             complete = False
             print(f"| {env_id} | not finished | | | |")
             continue
-        reference, stats = screen_scores(scores[0]), screen_scores(scores[1])
         passed = task_pass(reference, stats)[0]
         passes += passed
         cells = [f"{s[:, 0].mean():.0f} / {s[:, 1].mean():.0f}" for s in (reference, stats)]
