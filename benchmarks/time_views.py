@@ -2,9 +2,10 @@
 published returns beside ours (issue 40): the report's section "Return against wall-clock time".
 
 - **Algorithms** (:data:`ALGORITHMS`): the recommended OffPolicyPPO (``reuse_confirm/offppo_reuse``), OffPolicyPPO
-  on rl-zoo3's PPO (``zoo_confirm/offppo_zoo``), PPO at the paper's settings (``main/ppo``), rl-zoo3's tuned PPO
-  (``zoo_confirm/ppo_zoo``), SAC and TD3 (``main/sac``, ``main/td3``); finished runs of every seed on disk. One
-  whose grid has no finished runs yet reads "not run" and has no curve.
+  on rl-zoo3's PPO (``zoo_confirm/offppo_zoo_passes``, ``from_ppo_hyperparams``' defaults since 0.5), PPO at the
+  paper's settings (``main/ppo``), rl-zoo3's tuned PPO (``zoo_confirm/ppo_zoo``), SAC and TD3 (``main/sac``,
+  ``main/td3``); finished runs of every seed on disk. One whose grid has no finished runs yet reads "not run" and
+  has no curve.
 - **Curves**: the mean over seeds of the evaluation return (``evals.csv``), with a 95% bootstrap band (rliable, as the
   report's other curves), interpolated on a common grid up to the shortest run. Against environment steps every
   finished run counts. Against minutes the x axis is ``evals.csv``'s ``wall_s``: the training clock, evaluation and
@@ -58,7 +59,7 @@ class Algorithm:
 
 ALGORITHMS: tuple[Algorithm, ...] = (
     Algorithm("OffPolicyPPO (recommended)", "OffPolicyPPO", "reuse_confirm", "offppo_reuse"),
-    Algorithm("OffPolicyPPO on rl-zoo3's PPO", "OffPolicyPPO", "zoo_confirm", "offppo_zoo"),
+    Algorithm("OffPolicyPPO on rl-zoo3's PPO", "OffPolicyPPO", "zoo_confirm", "offppo_zoo_passes"),
     Algorithm("PPO (paper's settings)", "PPO", "main", "ppo"),
     Algorithm("PPO (rl-zoo3 tuned)", "PPO", "zoo_confirm", "ppo_zoo"),
     Algorithm("SAC", "SAC", "main", "sac"),

@@ -5,8 +5,8 @@ everything that entry tunes and adds reuse on top. :func:`from_ppo_hyperparams` 
 
 - every key of the entry reaches OffPolicyPPO unchanged (``normalize``, ``n_envs``, ``policy``, ``policy_kwargs``
   with its ``log_std_init``/``ortho_init``/network, ``n_steps``, ``gamma``, ``gae_lambda``, ``learning_rate``,
-  ``n_epochs``, ``ent_coef``, ``vf_coef``, ``max_grad_norm``, ``clip_range_vf``, ``target_kl``, ...), except the two
-  the reuse geometry rescales, ``batch_size`` and ``clip_range``;
+  ``n_epochs``, ``ent_coef``, ``vf_coef``, ``max_grad_norm``, ``clip_range_vf``, ``target_kl``, ...), except the
+  three the reuse geometry rescales, ``batch_size``, ``clip_range`` and (by default) ``n_epochs``;
 - a key the entry leaves out gets **SB3 PPO's** default, read from ``PPO.__init__``'s signature, not OffPolicyPPO's
   (whose defaults are the reuse configuration: ``n_steps`` 512, ``batch_size`` 48, ``clip_range`` 0.1, ...), so an
   entry such as the zoo's Ant-v4 one (``normalize: true`` and nothing else) means the same PPO on both sides;
@@ -16,6 +16,9 @@ everything that entry tunes and adds reuse on top. :func:`from_ppo_hyperparams` 
   minibatches per epoch, so ``batch_size`` grows by ``replay_rollouts``: the same gradient steps per update as the
   PPO entry, each on ``replay_rollouts`` times as many samples; ``"fixed_size"`` keeps PPO's ``batch_size``
   (``replay_rollouts`` times the gradient steps);
+- ``epochs="per_sample"`` (the default) runs ``round(n_epochs / M)`` epochs per update, so a sample, used by the
+  ``M`` updates of its stay in the replay, gets about PPO's ``n_epochs`` passes; ``"per_update"`` runs PPO's
+  ``n_epochs`` in every update (``M`` times PPO's passes per sample, which made the zoo's Ant entry fall);
 - ``clip_scale`` multiplies the clip range: by default ``1.0``, PPO's clip range as it is; ``"geppo"`` is GePPO's
   ``2 / (M + 1)`` (M = ``replay_rollouts``), which keeps the total policy change per sample over its life in the
   replay at PPO's, and on the zoo's entries learned no faster than PPO (zoo_screen); ``"geppo_cap"`` lowers
@@ -103,14 +106,15 @@ def from_ppo_hyperparams(
     lr_floor: float = 1.0,
     lr_ceiling: float = 10.0,
     advantage: str = "gae",
-    epochs: str = "per_update",
+    epochs: str = "per_sample",
 ) -> dict[str, Any]:
     """
     An OffPolicyPPO zoo entry that keeps everything a tuned PPO entry sets and adds reuse (module docstring). The
-    defaults are what zoo_screen chose by its rule (``benchmarks/results/zoo_screen/notes.md``): 3 rollouts, PPO's
-    minibatch count, PPO's clip range, the entry's rate and GAE's advantage. With the zoo's Ant entry they fall (3 of
-    3 seeds at 1M); the later screens chose ``epochs="per_sample"``, and zoo_confirm's held-out seeds decide whether
-    it becomes the default (``benchmarks/grids/zoo_confirm.yml``, second amendment).
+    defaults: 3 rollouts, PPO's minibatch count and clip range, the entry's rate and GAE's advantage (zoo_screen's
+    choice, ``benchmarks/results/zoo_screen/notes.md``), and PPO's passes per sample (``epochs="per_sample"``, the
+    later screens' choice). zoo_confirm's held-out seeds 3-4 made it the default by the grid's second amendment
+    (``benchmarks/grids/zoo_confirm.yml``; HELD_OUT_SUMMARY). With ``epochs="per_update"``, the earlier default,
+    the zoo's Ant entry falls (3 of 3 seeds at 1M).
 
     :param entry: a PPO entry in rl-zoo3's format (``hyperparams/ppo.yml``'s value for one env); not modified
     :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)

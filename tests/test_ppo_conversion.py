@@ -53,7 +53,9 @@ def build(algo: str, hyperparams: dict[str, Any], env_id: str, seed: int = 0) ->
 def test_every_ppo_setting_reaches_offppo(env_id: str) -> None:
     entry = dict(ZOO_PPO[env_id])
     ppo = build("ppo", entry, env_id)
-    off = build("offppo", from_ppo_hyperparams(entry, clip_scale="geppo"), env_id)
+    # PPO's n_epochs in every update, so that every setting but the two the geometry rescales can be compared; the
+    # default, PPO's passes per sample, divides n_epochs (test_epochs_per_sample_keeps_about_ppos_passes_per_sample).
+    off = build("offppo", from_ppo_hyperparams(entry, clip_scale="geppo", epochs="per_update"), env_id)
     for name in ("n_steps", "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "max_grad_norm", "n_envs"):
         assert getattr(off, name) == getattr(ppo, name), name
     assert off.lr_schedule(1.0) == ppo.lr_schedule(1.0) and off.lr_schedule(0.3) == ppo.lr_schedule(0.3)
@@ -81,10 +83,12 @@ def test_every_ppo_setting_reaches_offppo(env_id: str) -> None:
 def test_ppo_defaults_fill_what_the_entry_leaves_out() -> None:
     converted = from_ppo_hyperparams({"normalize": True, "policy": "MlpPolicy"})  # the zoo's Ant-v4 entry, in effect
     for key, value in SB3_PPO_DEFAULTS.items():
-        expected = {"batch_size": 3 * value}.get(key, value)  # PPO's clip range: clip_scale 1.0 by default
+        # PPO's clip range (clip_scale 1.0); PPO's passes per sample: round(10 / 3) epochs per update
+        expected = {"batch_size": 3 * value, "n_epochs": 3}.get(key, value)
         assert converted[key] == pytest.approx(expected), key
     assert converted["normalize"] is True and converted["replay_rollouts"] == 3
-    # The defaults are zoo_screen's choice: 3 rollouts, PPO's minibatch count and clip range, GAE's advantage.
+    # The defaults are zoo_screen's choice (3 rollouts, PPO's minibatch count and clip range, GAE's advantage) with PPO's
+    # passes per sample, the held-out seeds' choice (zoo_confirm.yml's second amendment).
     assert converted["advantage"] == "gae" and converted["lr_adaptation"] is None and converted["sampling"] == "all"
     assert converted == from_ppo_hyperparams(
         {"normalize": True, "policy": "MlpPolicy"},
@@ -93,6 +97,7 @@ def test_ppo_defaults_fill_what_the_entry_leaves_out() -> None:
         clip_scale=1.0,
         lr_adaptation=None,
         advantage="gae",
+        epochs="per_sample",
     )
 
 
@@ -102,7 +107,8 @@ def test_epochs_per_sample_keeps_about_ppos_passes_per_sample(n_epochs: int, rol
     converted = from_ppo_hyperparams(entry, replay_rollouts=rollouts, epochs="per_sample")
     assert converted["n_epochs"] == expected  # round(n_epochs / M), at least 1
     assert converted["batch_size"] == 32 * rollouts  # the minibatch rule is independent of it
-    assert from_ppo_hyperparams(entry, replay_rollouts=rollouts)["n_epochs"] == n_epochs  # "per_update": PPO's
+    assert converted == from_ppo_hyperparams(entry, replay_rollouts=rollouts)  # the default
+    assert from_ppo_hyperparams(entry, replay_rollouts=rollouts, epochs="per_update")["n_epochs"] == n_epochs  # PPO's
     # Without n_epochs in the entry, SB3 PPO's default 10 is the one divided.
     assert from_ppo_hyperparams({"n_steps": 64}, replay_rollouts=3, epochs="per_sample")["n_epochs"] == 3
 
@@ -189,7 +195,9 @@ def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
     _, specs = load_grid(REPO / "benchmarks" / "grids" / "zoo_screen.yml", envs=["Walker2d-v4"], seeds=[0])
     by_variant = {spec.variant: spec for spec in specs}
     assert by_variant["ppo_zoo"].hyperparams == {k: v for k, v in ZOO_PPO["Walker2d-v4"].items() if k != "n_timesteps"}
-    expected = from_ppo_hyperparams(ZOO_PPO["Walker2d-v4"], replay_rollouts=3, clip_scale="geppo", advantage="paper")
+    expected = from_ppo_hyperparams(
+        ZOO_PPO["Walker2d-v4"], replay_rollouts=3, clip_scale="geppo", advantage="paper", epochs="per_update"
+    )
     expected.pop("n_timesteps")
     assert by_variant["offppo_zoo_geppo"].hyperparams == expected
     assert by_variant["offppo_zoo_fullclip"].hyperparams["clip_range"] == ZOO_PPO["Walker2d-v4"]["clip_range"]
@@ -208,6 +216,20 @@ def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
     )
     with pytest.raises(ValueError, match="from_ppo_hyperparams converts to offppo"):
         load_grid(bad)
+
+
+def test_every_grid_names_the_rules_choices_so_a_later_default_cannot_change_its_runs() -> None:
+    """A grid's runs are its record: when a default of the rule changed (``epochs``, after zoo_confirm's held-out
+    seeds), the grids that relied on the old one were pinned to it. Every conversion in a grid names every choice."""
+    named = {"replay_rollouts", "minibatches", "clip_scale", "lr_adaptation", "advantage", "epochs"}
+    conversions = 0
+    for path in sorted((REPO / "benchmarks" / "grids").glob("*.yml")):
+        for variant, vdef in yaml.safe_load(path.read_text())["variants"].items():
+            rule = (vdef or {}).get("from_ppo_hyperparams")
+            if rule is not None:
+                conversions += 1
+                assert named <= set(rule), f"{path.name}: {variant} leaves {sorted(named - set(rule))} to the defaults"
+    assert conversions >= 19
 
 
 def test_minibatch_larger_than_a_rollout_with_sampling_all() -> None:

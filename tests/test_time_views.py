@@ -159,7 +159,7 @@ def test_what_to_pick_table_marks_the_best_of_each_column_and_bounds_runs_that_e
         "**3300 (no CI) n=1, CPU A**",  # its run ends at 60 min: it reaches the budget
     ]
     assert rows["OffPolicyPPO on rl-zoo3's PPO"] == ["not run"] * 6 and rows["PPO (rl-zoo3 tuned)"] == ["not run"] * 6
-    assert "No finished runs yet (not run, no curve): `zoo_confirm/offppo_zoo`, `zoo_confirm/ppo_zoo`." in text
+    assert "No finished runs yet (not run, no curve): `zoo_confirm/offppo_zoo_passes`, `zoo_confirm/ppo_zoo`." in text
     assert "Minutes on the CPU named by its letter: CPU A = CPU X (AVX2); CPU B = CPU Y (AVX2)." in text
     assert "does not record): PPO (paper's settings) 1 run." in text  # the unrecorded CPU's run is left off the time axis
     assert (

@@ -54,6 +54,8 @@ n_timesteps: 1000000
 eval_freq: 10000
 n_eval_episodes: 5
 checkpoint_freq: 50000
+# epochs: per_update, pinned below when from_ppo_hyperparams' default became per_sample (zoo_confirm.yml's second
+# amendment): the value these variants always had, so their resolved hyperparameters and runs are unchanged.
 variants:
   ppo_zoo:
     algo: ppo
@@ -63,7 +65,7 @@ variants:
   offppo_zoo:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_update}
   # zoo_screen5's joint choice, added at 18:05 UTC on 2026-12-21 by the amendment above: zoo_screen4's candidate
   # (PPO's passes per sample) passes on 4 of 5 tasks with a geometric mean of 0.892 against offppo_zoo's 0.706, and
   # zoo_screen5's own can no longer reach the 3 passes it needs (Walker2d's final -8.6%, Swimmer, and a collapse on

@@ -19,6 +19,8 @@ n_timesteps: 3000000
 eval_freq: 10000
 n_eval_episodes: 5
 checkpoint_freq: 100000
+# epochs: per_update, pinned below when from_ppo_hyperparams' default became per_sample (zoo_confirm.yml's second
+# amendment): the value these variants always had, so their resolved hyperparameters and runs are unchanged.
 variants:
   ppo_zoo:
     algo: ppo
@@ -28,4 +30,4 @@ variants:
   offppo_zoo:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_update}

@@ -53,6 +53,8 @@ n_timesteps: 300000
 eval_freq: 10000
 n_eval_episodes: 5
 checkpoint_freq: 50000
+# epochs: per_update, pinned below when from_ppo_hyperparams' default became per_sample (zoo_confirm.yml's second
+# amendment): the value these variants always had, so their resolved hyperparameters and runs are unchanged.
 variants:
   ppo_zoo:
     algo: ppo
@@ -60,12 +62,12 @@ variants:
   offppo_zoo_geppo:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: geppo, lr_adaptation: null, advantage: paper}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: geppo, lr_adaptation: null, advantage: paper, epochs: per_update}
   offppo_zoo_fullclip:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: paper}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: paper, epochs: per_update}
   offppo_zoo_gae:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_update}

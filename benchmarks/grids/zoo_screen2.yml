@@ -42,13 +42,15 @@ n_timesteps: 1000000
 eval_freq: 10000
 n_eval_episodes: 5
 checkpoint_freq: 50000
+# epochs: per_update, pinned below when from_ppo_hyperparams' default became per_sample (zoo_confirm.yml's second
+# amendment): the value these variants always had, so their resolved hyperparameters and runs are unchanged.
 variants:
   offppo_zoo_klbrake:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: kl, lr_floor: 0.1, lr_ceiling: 1.0, advantage: gae}
+    from_ppo_hyperparams: {replay_rollouts: 3, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: kl, lr_floor: 0.1, lr_ceiling: 1.0, advantage: gae, epochs: per_update}
   offppo_zoo_m2:
     algo: offppo
     hyperparams: ppo
-    from_ppo_hyperparams: {replay_rollouts: 2, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae}
+    from_ppo_hyperparams: {replay_rollouts: 2, minibatches: fixed_count, clip_scale: 1.0, lr_adaptation: null, advantage: gae, epochs: per_update}
 efficiency_target: zoo_confirm/ppo_zoo

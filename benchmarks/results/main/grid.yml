@@ -22,10 +22,11 @@ variants:
     algo: offppo
     hyperparams: offppo_paper
     # Pinned, not left to the class defaults, so a later change of a default cannot mix into
-    # runs already made; these are the defaults chosen by ablations_short.yml.
+    # runs already made; these were 0.1's class defaults, chosen by ablations_short.yml (0.2 made sampling
+    # 'stratified' the default, and offppo_paper.yml pins that; these overrides keep 'uniform').
     # advantage_normalization was added to the pins on 2026-12-16: the spec.json of runs before lacks
     # the key, and they ran with the same 'unweighted' (the class default since the parameter exists).
-    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null}
+    overrides: {replay_rollouts: 2, sampling: uniform, segment_length: null, advantage: paper, weight_cap: null, advantage_normalization: unweighted, lr_adaptation: null, log_std_change_limit: null, min_rollout_ess: null, log_std_samples: all}
   ppo:
     algo: ppo
   sac:
