@@ -113,8 +113,9 @@ def from_ppo_hyperparams(
     defaults: 3 rollouts, PPO's minibatch count and clip range, the entry's rate and GAE's advantage (zoo_screen's
     choice, ``benchmarks/results/zoo_screen/notes.md``), and PPO's passes per sample (``epochs="per_sample"``, the
     later screens' choice). zoo_confirm's held-out seeds 3-4 made it the default by the grid's second amendment
-    (``benchmarks/grids/zoo_confirm.yml``; HELD_OUT_SUMMARY). With ``epochs="per_update"``, the earlier default,
-    the zoo's Ant entry falls (3 of 3 seeds at 1M).
+    (``benchmarks/grids/zoo_confirm.yml``): ahead of the zoo's PPO on Hopper, HalfCheetah and Ant, not on Walker2d's
+    final or on Swimmer. With ``epochs="per_update"``, the earlier default, the zoo's Ant entry falls (3 of 3 seeds
+    at 1M).
 
     :param entry: a PPO entry in rl-zoo3's format (``hyperparams/ppo.yml``'s value for one env); not modified
     :param replay_rollouts: ``M``, the rollouts the replay keeps (>= 1)

@@ -101,14 +101,14 @@ def test_the_held_out_seeds_decide_from_ppo_hyperparams_defaults(tmp_path: Path,
     out = capsys.readouterr().out
     assert "| Hopper-v4 | 1504 / 2404 | 3640 / 5004 | 0 | yes |" in out
     assert "| Ant-v4 | 1504 / 2404 | 1458 / 2004 | 0 | no |" in out
-    assert "held-out seeds: holds (4 so far)." in out
+    assert "held-out seeds: holds (4 of 5)." in out
     assert "from_ppo_hyperparams' defaults (the second amendment): become offppo_zoo_next's arguments." in out
 
     two = tmp_path / "two"
     write(two, ant_candidate_scale=0.4, candidate="offppo_zoo_next", scaled=("Ant-v4", "Hopper-v4", "Swimmer-v4"))
     decide.main([str(two), "--reps", "50", "--candidate", "offppo_zoo_next"])
     out = capsys.readouterr().out
-    assert "held-out seeds: fails (2 so far)." in out
+    assert "held-out seeds: fails (2 of 5)." in out
     assert "from_ppo_hyperparams' defaults (the second amendment): stay offppo_zoo's." in out
 
     pending = tmp_path / "pending"

@@ -121,7 +121,8 @@ def held_out(results: Path, candidate: str) -> bool | None:
         print(f"| {env_id} | {cells[0]} | {cells[1]} | {int(stats[:, 2].sum())} | {'yes' if passed else 'no'} |")
     holds = passes >= HELD_OUT_PASSES
     verdict = ("holds" if holds else "fails") if complete else "pending"
-    print(f"\n- passes on >= {HELD_OUT_PASSES} of {len(TASKS)} tasks on the held-out seeds: {verdict} ({passes} so far).")
+    count = f"{passes} of {len(TASKS)}" if complete else f"{passes} so far"
+    print(f"\n- passes on >= {HELD_OUT_PASSES} of {len(TASKS)} tasks on the held-out seeds: {verdict} ({count}).")
     if complete:
         change = f"become {candidate}'s arguments" if holds else "stay offppo_zoo's"
         print(f"\nfrom_ppo_hyperparams' defaults (the second amendment): {change}.")
