@@ -63,6 +63,14 @@ from benchmarks.tables import (
     md_table,
 )
 
+#: Table 1 rows, under the paper's algorithm of the same family, for runs on rl-zoo3's tuned PPO entries (issue 39):
+#: (grid, variant, name). They sit beside the paper's column for reference and stay out of the agreement rule and
+#: the paper's claim below, whose runs are the paper's settings; a grid that is not on disk adds no row.
+ZOO_TABLE1_ROWS: dict[str, tuple[str, str, str]] = {
+    "offppo": ("zoo_confirm", "offppo_zoo_passes", "Off-Policy PPO on rl-zoo3's PPO"),
+    "ppo": ("zoo_confirm", "ppo_zoo", "PPO (rl-zoo3 tuned)"),
+}
+
 DEFINITIONS = """\
 Only finished runs (`done.json` present) enter the statistics; unfinished ones are listed with their progress,
 and anything not run says so. Definitions used throughout:
@@ -247,6 +255,7 @@ class ReportBuilder:
         header = ["algorithm", "statistic", *TASKS]
         rows = []
         comparisons = []
+        zoo_budgets: list[str] = []
         for algo, paper in PAPER_TABLE1.items():
             name = PAPER_NAMES[algo]
             rows.append([name, "paper (best 3 of 10)", *(fmt_k(v * 1000) if v else "/" for v in paper.values())])
@@ -258,12 +267,21 @@ class ReportBuilder:
                     median_row.append(cell)
                     best_row.append(cell)
                     continue
-                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in found])
-                median_row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
-                best_row.append(f"{fmt_k(s['best3'])} (N={s['n']})")
+                s = self._table1_cells(found, median_row, best_row)
                 comparisons.append(self._compare(name, task, paper[task], s, budgets[(algo, task)]))
             rows += [median_row, best_row]
+            zoo_rows = ZOO_TABLE1_ROWS.get(algo)
+            if zoo_rows is not None and zoo_rows[0] in self.grids:
+                rows += self._zoo_table1_rows(*zoo_rows)
+                zoo_budgets.append(self._zoo_table1_budget(*zoo_rows))
         lines += [md_table(header, rows), ""]
+        if zoo_budgets:
+            lines += [
+                "The rows on rl-zoo3's tuned PPO are runs of the zoo's own entries (VecNormalize, tuned networks and "
+                "rates), not of the paper's settings: beside the paper's column for reference, outside the agreement "
+                "rule and the paper's claim below. " + "; ".join(zoo_budgets) + ".",
+                "",
+            ]
         if budgets:
             lines += [
                 "Budgets and seeds of our runs: " + "; ".join(f"{PAPER_NAMES[a]} {t}: {b}" for (a, t), b in budgets.items()),
@@ -279,6 +297,34 @@ class ReportBuilder:
         lines += [f"- {c}" for c in comparisons] or ["- No finished runs of the paper grids yet: nothing to compare."]
         lines += ["", *self._offppo_vs_ppo(ours)]
         return [*lines, ""]
+
+    def _table1_cells(self, runs: list[Run], median_row: list[str], best_row: list[str]) -> dict[str, Any]:
+        """Append the median and best-3-of-N cells of ``runs`` (one task's finished runs) to the two rows."""
+        s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in runs])
+        median_row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
+        best_row.append(f"{fmt_k(s['best3'])} (N={s['n']})")
+        return s
+
+    def _zoo_table1_rows(self, grid: str, variant: str, name: str) -> list[list[str]]:
+        """The two Table 1 rows of one variant on rl-zoo3's tuned PPO (:data:`ZOO_TABLE1_ROWS`)."""
+        by_task: dict[str, list[Run]] = {}
+        for env_id, by_variant in self.finished(grid).items():
+            by_task.setdefault(task_of(env_id), []).extend(by_variant.get(variant, []))
+        median_row, best_row = [name, "ours: median [IQR]"], [name, "ours: best 3 of N"]
+        for task in TASKS:
+            if by_task.get(task):
+                self._table1_cells(by_task[task], median_row, best_row)
+            else:
+                median_row.append("not run")
+                best_row.append("not run")
+        return [median_row, best_row]
+
+    def _zoo_table1_budget(self, grid: str, variant: str, name: str) -> str:
+        runs = [r for by_variant in self.finished(grid).values() for r in by_variant.get(variant, [])]
+        if not runs:
+            return f"{name}: `{grid}/{variant}`, no finished runs"
+        budget = f"{runs[0].spec['n_timesteps'] / 1000:g}k steps"
+        return f"{name}: `{grid}/{variant}`, {budget}, seeds {_seed_list([r.spec['seed'] for r in runs])} finished"
 
     def _table1_missing(self, algo: str, task: str) -> str:
         for grid in self.paper_grids():

@@ -894,6 +894,73 @@ def test_report_rebuilds_table1_from_files_alone(tmp_path: Path) -> None:
     assert "| Hopper-v4 | offppo | 0 | 500000 | 3500.0 | 100 |  | 0.002 |  |  |  |" in text
 
 
+def test_table1_shows_the_runs_on_rl_zoos_ppo_beside_the_papers_column(tmp_path: Path) -> None:
+    """Issue 39: zoo_confirm's steps to the threshold sit in Table 1 under the paper's algorithm of their family, and
+    stay out of the agreement rule (other settings than the paper's)."""
+    root = tmp_path / "results"
+    step = 100_000
+    main_grid = {
+        "name": "main",
+        "paper_table": True,
+        "envs": ["Hopper-v4"],
+        "seeds": [0],
+        "variants": {"ppo": {"algo": "ppo"}},
+    }
+    zoo_grid = {
+        "name": "zoo_confirm",
+        "envs": ["Hopper-v4", "HalfCheetah-v4"],
+        "seeds": [0, 1, 2],
+        "variants": {"ppo_zoo": {"algo": "ppo"}, "offppo_zoo_passes": {"algo": "offppo"}},
+    }
+    for grid in (main_grid, zoo_grid):
+        (root / grid["name"]).mkdir(parents=True)
+        (root / grid["name"] / "grid.yml").write_text(yaml.safe_dump(grid))
+    fake_run(root, "main", "Hopper-v4", "ppo", 0, [0.0, 3000.0, 3000.0], step, done=True)
+    # HalfCheetah: offppo_zoo_passes seed k reaches 3000 at (k + 1) * 100k; ppo_zoo at 300k on seed 0 only.
+    for seed in range(3):
+        fake_run(
+            root,
+            "zoo_confirm",
+            "HalfCheetah-v4",
+            "offppo_zoo_passes",
+            seed,
+            [0.0] * (seed + 1) + [3000.0] * (4 - seed),
+            step,
+            True,
+        )
+        fake_run(
+            root,
+            "zoo_confirm",
+            "HalfCheetah-v4",
+            "ppo_zoo",
+            seed,
+            [0.0, 0.0, 0.0, 3000.0 if seed == 0 else 0.0, 0.0],
+            step,
+            True,
+        )
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
+    text = out.read_text()
+    table = text[text.index("## Table 1") : text.index("### Where we agree")]
+    rows = {
+        tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in table.splitlines() if line.startswith("| ")
+    }
+    cells = lambda key: [c.strip() for c in rows[key].strip("|").split("|")]  # noqa: E731
+    names = [c.strip() for line in table.splitlines() if line.startswith("| ") for c in line.strip("|").split("|")[:1]]
+    # Under their family: Off-Policy PPO's rows, then the zoo's; PPO's rows, then the zoo-tuned PPO's.
+    assert names.index("Off-Policy PPO on rl-zoo3's PPO") < names.index("PPO") < names.index("PPO (rl-zoo3 tuned)")
+    reuse = cells(("Off-Policy PPO on rl-zoo3's PPO", "ours: median [IQR]"))
+    assert reuse[2:5] == ["not run", "not run", "200 [150, 250] (3/3)"]  # Swimmer, Hopper (no finished run), HalfCheetah
+    assert cells(("Off-Policy PPO on rl-zoo3's PPO", "ours: best 3 of N"))[4] == "200 (N=3)"
+    # One of three seeds at 300k: the median and both quartiles (linear, between 300k and "never") are not reached.
+    assert cells(("PPO (rl-zoo3 tuned)", "ours: median [IQR]"))[4] == "/ [/, /] (1/3)"
+    assert "`zoo_confirm/offppo_zoo_passes`, 400k steps, seeds 0-2 finished" in table
+    agreement = text[text.index("### Where we agree") : text.index("## Return against wall-clock time")]
+    # No comparison with the paper for them (the only HalfCheetah runs are the zoo's), nor a claim from them.
+    assert "rl-zoo3" not in agreement and " on HalfCheetah (" not in agreement
+    assert "- HalfCheetah: not run (needs finished offppo and ppo runs)." in agreement
+
+
 def test_wall_clock_cells_name_the_cpus_their_runs_used(tmp_path: Path) -> None:
     # Steps/s of runs on different CPUs must not be compared unawares: each cell names its runs' CPUs.
     root = tmp_path / "results"
