@@ -115,6 +115,21 @@ def nest_headings(text: str, under: int) -> str:
     return "\n".join(lines)
 
 
+def _median_cell(s: dict[str, Any]) -> str:
+    """Table 1's "median [IQR] (reached/seeds)" cell of :func:`summarize_times`' summary."""
+    return f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})"
+
+
+def _best3_cell(s: dict[str, Any]) -> str:
+    """Table 1's "best 3 of N" cell of :func:`summarize_times`' summary."""
+    return f"{fmt_k(s['best3'])} (N={s['n']})"
+
+
+def _budget_of(runs: Sequence[Run]) -> str:
+    """The budget and finished seeds of one variant's runs on a task, as Table 1's notes give them."""
+    return f"{runs[0].spec['n_timesteps'] / 1000:g}k steps, seeds {_seed_list([r.spec['seed'] for r in runs])} finished"
+
+
 class ReportBuilder:
     def __init__(self, results_root: Path, out: Path, threshold_source: str, reps: int, command: str) -> None:
         self.root = results_root
@@ -238,11 +253,7 @@ class ReportBuilder:
                     if runs and variant in PAPER_TABLE1 and task_of(env_id) in THRESHOLDS:
                         ours.setdefault((variant, task_of(env_id)), []).extend(runs)
                         expected = [s for e, v, s in expected_runs(self.grids[grid]) if e == env_id and v == variant]
-                        budget = f"{runs[0].spec['n_timesteps'] / 1000:g}k steps"
-                        done_seeds = _seed_list([r.spec["seed"] for r in runs])
-                        budgets[(variant, task_of(env_id))] = (
-                            f"{budget}, seeds {done_seeds} finished (grid: {_seed_list(expected)})"
-                        )
+                        budgets[(variant, task_of(env_id))] = f"{_budget_of(runs)} (grid: {_seed_list(expected)})"
         lines = [
             "## Table 1: timesteps to reach the threshold (thousands)",
             "",
@@ -267,13 +278,16 @@ class ReportBuilder:
                     median_row.append(cell)
                     best_row.append(cell)
                     continue
-                s = self._table1_cells(found, median_row, best_row)
+                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in found])
+                median_row.append(_median_cell(s))
+                best_row.append(_best3_cell(s))
                 comparisons.append(self._compare(name, task, paper[task], s, budgets[(algo, task)]))
             rows += [median_row, best_row]
             zoo_rows = ZOO_TABLE1_ROWS.get(algo)
             if zoo_rows is not None and zoo_rows[0] in self.grids:
-                rows += self._zoo_table1_rows(*zoo_rows)
-                zoo_budgets.append(self._zoo_table1_budget(*zoo_rows))
+                zoo_table_rows, zoo_budget = self._zoo_table1_rows(*zoo_rows)
+                rows += zoo_table_rows
+                zoo_budgets.append(zoo_budget)
         lines += [md_table(header, rows), ""]
         if zoo_budgets:
             lines += [
@@ -298,33 +312,24 @@ class ReportBuilder:
         lines += ["", *self._offppo_vs_ppo(ours)]
         return [*lines, ""]
 
-    def _table1_cells(self, runs: list[Run], median_row: list[str], best_row: list[str]) -> dict[str, Any]:
-        """Append the median and best-3-of-N cells of ``runs`` (one task's finished runs) to the two rows."""
-        s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in runs])
-        median_row.append(f"{fmt_k(s['median'])} [{fmt_k(s['q25'])}, {fmt_k(s['q75'])}] ({s['n_reached']}/{s['n']})")
-        best_row.append(f"{fmt_k(s['best3'])} (N={s['n']})")
-        return s
-
-    def _zoo_table1_rows(self, grid: str, variant: str, name: str) -> list[list[str]]:
-        """The two Table 1 rows of one variant on rl-zoo3's tuned PPO (:data:`ZOO_TABLE1_ROWS`)."""
+    def _zoo_table1_rows(self, grid: str, variant: str, name: str) -> tuple[list[list[str]], str]:
+        """The two Table 1 rows of one variant on rl-zoo3's tuned PPO (:data:`ZOO_TABLE1_ROWS`), and its runs'
+        budget and seeds."""
         by_task: dict[str, list[Run]] = {}
         for env_id, by_variant in self.finished(grid).items():
             by_task.setdefault(task_of(env_id), []).extend(by_variant.get(variant, []))
         median_row, best_row = [name, "ours: median [IQR]"], [name, "ours: best 3 of N"]
         for task in TASKS:
             if by_task.get(task):
-                self._table1_cells(by_task[task], median_row, best_row)
+                s = summarize_times([run_time_to_threshold(r, self.source)[0] for r in by_task[task]])
+                median_row.append(_median_cell(s))
+                best_row.append(_best3_cell(s))
             else:
                 median_row.append("not run")
                 best_row.append("not run")
-        return [median_row, best_row]
-
-    def _zoo_table1_budget(self, grid: str, variant: str, name: str) -> str:
-        runs = [r for by_variant in self.finished(grid).values() for r in by_variant.get(variant, [])]
-        if not runs:
-            return f"{name}: `{grid}/{variant}`, no finished runs"
-        budget = f"{runs[0].spec['n_timesteps'] / 1000:g}k steps"
-        return f"{name}: `{grid}/{variant}`, {budget}, seeds {_seed_list([r.spec['seed'] for r in runs])} finished"
+        runs = [r for task_runs in by_task.values() for r in task_runs]
+        budget = _budget_of(runs) if runs else "no finished runs"
+        return [median_row, best_row], f"{name}: `{grid}/{variant}`, {budget}"
 
     def _table1_missing(self, algo: str, task: str) -> str:
         for grid in self.paper_grids():

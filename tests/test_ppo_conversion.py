@@ -2,6 +2,7 @@
 
 import argparse
 import importlib.util
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -221,7 +222,8 @@ def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
 def test_every_grid_names_the_rules_choices_so_a_later_default_cannot_change_its_runs() -> None:
     """A grid's runs are its record: when a default of the rule changed (``epochs``, after zoo_confirm's held-out
     seeds), the grids that relied on the old one were pinned to it. Every conversion in a grid names every choice."""
-    named = {"replay_rollouts", "minibatches", "clip_scale", "lr_adaptation", "advantage", "epochs"}
+    # The rule's choices from its signature; lr_floor and lr_ceiling act only with an lr_adaptation rule.
+    named = set(inspect.signature(from_ppo_hyperparams).parameters) - {"entry", "lr_floor", "lr_ceiling"}
     conversions = 0
     for path in sorted((REPO / "benchmarks" / "grids").glob("*.yml")):
         for variant, vdef in yaml.safe_load(path.read_text())["variants"].items():
