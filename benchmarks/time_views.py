@@ -81,8 +81,8 @@ class External(NamedTuple):
 _ZOO = "rl-baselines3-zoo `benchmark.md` (MuJoCo v3, 1 run, 1M steps, the final agent's deterministic evaluation)"
 _CLEANRL = "CleanRL `ppo_continuous_action` (MuJoCo v4, 3 seeds, 1M steps, training episodic return, mean over seeds)"
 _ZOO_TASKS = ("HalfCheetah", "Hopper", "Walker2d", "Ant", "Swimmer")
-#: Published 1M-step returns to place ours against, as the projects' pages give them (collected in the shared
-#: DESIGN.md, section 9): https://github.com/DLR-RM/rl-baselines3-zoo/blob/master/benchmark.md (one run per
+#: Published 1M-step returns to place ours against, as the projects' pages give them:
+#: https://github.com/DLR-RM/rl-baselines3-zoo/blob/master/benchmark.md (one run per
 #: algorithm and env, MuJoCo v3 envs) and https://docs.cleanrl.dev/rl-algorithms/ppo/#ppo_continuous_actionpy
 #: (v4 envs, 3 seeds; it lists no Ant or Swimmer result).
 EXTERNAL_FINAL_RETURNS: tuple[External, ...] = (

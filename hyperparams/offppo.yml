@@ -21,7 +21,7 @@ default:
 # (benchmarks/results/reuse_confirm/notes.md, REPORT.md). It is the paper's settings (offppo_paper.yml) with
 # GePPO's reuse geometry (Queeney et al., NeurIPS 2021): rollouts of 512 steps, a replay of the last 3
 # rollouts, every stored sample in every update (sampling 'all'), the clip range 0.1 (PPO's 0.2 scaled by
-# 2 / (M + 1) with M = 3) and 48-sample minibatches; and GePPO's step-size rule on the measured total
+# 2 / (R + 1) with R = 3 rollouts) and 48-sample minibatches; and GePPO's step-size rule on the measured total
 # variation (lr_adaptation 'tv': the learning rate shrinks when an update moves the policy more than
 # clip_range / 2). Every OffPolicyPPO choice is pinned so that a later class default cannot change it.
 # The v5 tasks get the same settings (not benchmarked). Humanoid: the same settings; its 3M-step check

@@ -5,7 +5,7 @@ row per environment step. Each column is one continuous stream of its env across
 the successor of row ``i`` in column ``e`` is row ``i + 1`` of the same column, or, for the newest
 row, :attr:`BehaviourReplayBuffer.next_observations` (the env's current observation). Where an
 episode ended, the successor belongs to a new episode; the flags and the stored terminal
-observation of truncated steps tell V-trace what to bootstrap from (DESIGN.md section 3).
+observation of truncated steps tell V-trace what to bootstrap from (docs/math.md, "V-trace targets").
 
 Stored per step: the observation (the *original* one under VecNormalize), the sampled action
 before clipping to the action bounds (the one whose log-probability was taken), the original

@@ -5,7 +5,7 @@ Pure tensor math. Eq. (12) per sample is
     min(r A, clip(r, l, h) A),  r = pi/mu,  l = (pi_old/mu)(1 - eps),  h = (pi_old/mu)(1 + eps).
 
 With ``w = pi_old/mu > 0`` and ``ratio = pi/pi_old`` we have ``r = w * ratio``, ``l = w(1 - eps)``
-and ``h = w(1 + eps)``, hence (DESIGN.md section 2)
+and ``h = w(1 + eps)``, and ``w > 0`` factors out of the min and the clip, hence (docs/math.md, Eq. (12))
 
     min(r A, clip(r, l, h) A) = w * min(ratio A, clip(ratio, 1 - eps, 1 + eps) A),
 

@@ -92,7 +92,7 @@ LEGACY_VALUES: dict[str, Any] = {"advantage_normalization": "unweighted", "lr_ad
 # The defaults since 0.4 are the recommended reuse configuration (benchmarks/grids/reuse_confirm.yml's
 # offppo_reuse, above PPO with and without the same step-size rule on all five MuJoCo tasks it was confirmed on):
 # rollouts of 512, a replay of 3 rollouts, every stored sample in every update, PPO's clip range 0.2 scaled by
-# GePPO's 2 / (M + 1) for M = 3 rollouts, 48-sample minibatches and GePPO's TV step-size rule.
+# GePPO's 2 / (R + 1) for R = 3 rollouts, 48-sample minibatches and GePPO's TV step-size rule.
 DEFAULT_REPLAY_ROLLOUTS = 3
 
 

@@ -48,7 +48,7 @@ def reuse_settings(n_envs: int = 1) -> dict[str, Any]:
     """The recommended reuse configuration: the paper's settings with GePPO's reuse geometry and step-size rule.
 
     GePPO (Queeney et al., NeurIPS 2021, jqueeney/geppo): rollouts of 512 steps, a replay of the last 3 rollouts,
-    every stored sample in every update (``sampling="all"``), the clip range scaled by 2 / (M + 1) for M = 3
+    every stored sample in every update (``sampling="all"``), the clip range scaled by 2 / (R + 1) for R = 3
     rollouts (PPO's 0.2 becomes 0.1), 48-sample minibatches, and the learning rate adapted from each update's
     total-variation distance (``lr_adaptation="tv"``: divided by 1.03 while it exceeds ``clip_range / 2``,
     multiplied back while it is below ``clip_range / 4``). Since 0.4 these are OffPolicyPPO's class defaults

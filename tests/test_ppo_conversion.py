@@ -125,6 +125,43 @@ def test_rule_arguments() -> None:
     assert entry == {"n_steps": 256, "batch_size": 32, "clip_range": "lin_0.3", "learning_rate": "lin_1e-4", "ent_coef": 0.01}
 
 
+def test_a_rule_gets_room_below_and_above_the_entrys_rate_by_default() -> None:
+    """With a rule and no factors, the bounds are OffPolicyPPO's own (rl_games' 1e-6, 1e-2) at SB3 PPO's default rate
+    and the same multiples of any other: below the rate, so the rule can lower it and a schedule can fall."""
+    assert from_ppo_hyperparams({}, lr_adaptation="tv")["lr_bounds"] == pytest.approx([1e-6, 1e-2])
+    lin = from_ppo_hyperparams({"learning_rate": "lin_1e-3"}, lr_adaptation="kl")["lr_bounds"]
+    assert lin == pytest.approx([1e-3 * 1e-6 / 3e-4, 1e-3 * 1e-2 / 3e-4])
+
+
+def test_a_rule_on_a_linear_schedule_lets_the_rate_fall() -> None:
+    # Four updates of a lin_1e-3 schedule under GePPO's TV rule (a step of 1.03 per update): the last update runs at
+    # progress 0.25, so its rate is at most 0.25 * 1.03**4 * 1e-3. Bounds with the floor at the entry's rate would
+    # hold it at 1e-3.
+    entry = {"n_steps": 64, "batch_size": 32, "n_epochs": 3, "learning_rate": "lin_1e-3"}
+    model = build("offppo", from_ppo_hyperparams(entry, lr_adaptation="tv"), "Pendulum-v1")
+    model.learn(4 * 64)
+    assert model.logger.name_to_value["train/learning_rate"] <= 0.25 * 1.03**4 * 1e-3 * (1 + 1e-9)
+    held = build("offppo", from_ppo_hyperparams(entry, lr_adaptation="tv", lr_floor=1.0, lr_ceiling=10.0), "Pendulum-v1")
+    held.learn(4 * 64)
+    assert held.logger.name_to_value["train/learning_rate"] >= 1e-3 * (1 - 1e-9)
+
+
+@pytest.mark.parametrize(
+    ("entry", "name"),
+    [
+        ({"batch_size": "x"}, "batch_size"),
+        ({"batch_size": 0}, "batch_size"),
+        ({"n_epochs": 2.5}, "n_epochs"),
+        ({"learning_rate": "exp_0.1"}, "learning_rate"),
+        ({"learning_rate": "lin_abc"}, "learning_rate"),
+        ({"clip_range": [0.2]}, "clip_range"),
+    ],
+)
+def test_bad_entry_values_name_the_key(entry: dict[str, Any], name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        from_ppo_hyperparams({"n_steps": 64, **entry}, lr_adaptation="tv")
+
+
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
@@ -135,6 +172,9 @@ def test_rule_arguments() -> None:
         ({"clip_scale": -1.0}, "clip_scale"),
         ({"lr_adaptation": "adam"}, "lr_adaptation"),
         ({"lr_floor": 2.0, "lr_ceiling": 1.0}, "lr_floor"),
+        ({"lr_floor": "x"}, "lr_floor"),
+        ({"lr_ceiling": float("inf")}, "lr_ceiling"),
+        ({"advantage": "bogus"}, "advantage"),
         ({"epochs": "fixed"}, "epochs"),
     ],
 )
@@ -222,15 +262,18 @@ def test_grid_variants_convert_the_zoos_entries(tmp_path: Path) -> None:
 def test_every_grid_names_the_rules_choices_so_a_later_default_cannot_change_its_runs() -> None:
     """A grid's runs are its record: when a default of the rule changed (``epochs``, after zoo_confirm's held-out
     seeds), the grids that relied on the old one were pinned to it. Every conversion in a grid names every choice."""
-    # The rule's choices from its signature; lr_floor and lr_ceiling act only with an lr_adaptation rule.
-    named = set(inspect.signature(from_ppo_hyperparams).parameters) - {"entry", "lr_floor", "lr_ceiling"}
+    # The rule's choices from its signature; lr_floor and lr_ceiling act only with an lr_adaptation rule, and must
+    # then be named too (their defaults changed in 0.5.1).
+    bounds = {"lr_floor", "lr_ceiling"}
+    named = set(inspect.signature(from_ppo_hyperparams).parameters) - {"entry"} - bounds
     conversions = 0
     for path in sorted((REPO / "benchmarks" / "grids").glob("*.yml")):
         for variant, vdef in yaml.safe_load(path.read_text())["variants"].items():
             rule = (vdef or {}).get("from_ppo_hyperparams")
             if rule is not None:
                 conversions += 1
-                assert named <= set(rule), f"{path.name}: {variant} leaves {sorted(named - set(rule))} to the defaults"
+                needed = named | bounds if rule.get("lr_adaptation") is not None else named
+                assert needed <= set(rule), f"{path.name}: {variant} leaves {sorted(needed - set(rule))} to the defaults"
     assert conversions >= 19
 
 
