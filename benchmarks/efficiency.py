@@ -31,7 +31,7 @@ def iqm(values: np.ndarray, axis: int | None = None) -> np.ndarray:
 def target_return(final_curves: Sequence[np.ndarray]) -> float:
     """IQM over seeds of the mean of each seed's last :data:`WINDOW` evaluation returns."""
     if not final_curves:
-        raise ValueError("target_return needs at least one curve")
+        raise ValueError("final_curves must hold at least one curve (one per seed), got none")
     return float(iqm(np.array([np.mean(np.asarray(c, dtype=float)[-WINDOW:]) for c in final_curves])))
 
 

@@ -75,19 +75,24 @@ def test_a_rerun_of_the_same_spec_repeats_the_run(tmp_path: Path, variant: dict,
 
 def test_what_cannot_be_adopted_is_refused_and_nothing_is_copied(source: Path, tmp_path: Path) -> None:
     results = copy_results(source, tmp_path)
+    before = sorted(results.rglob("*"))  # after each refusal the results folder holds exactly these paths
+
     other = write_grid(tmp_path, "other", {"cand": PPO}, seeds=[0], n_timesteps=3000)
     with pytest.raises(ValueError, match=r"another experiment.*n_timesteps"):
         adopt_runs.adopt(other, "cand", ("screen", "ppo"), results)
+    assert sorted(results.rglob("*")) == before
     two = write_grid(tmp_path, "two", {"cand": PPO}, seeds=[0, 1])  # seed 1 was never run: neither is copied
     with pytest.raises(ValueError, match=r"source: .*seed_1 is not a finished run"):
         adopt_runs.adopt(two, "cand", ("screen", "ppo"), results)
-    assert not (results / "two").exists()
+    assert sorted(results.rglob("*")) == before
     dest = write_grid(tmp_path, "confirm", {"cand": PPO}, seeds=[0])
     with pytest.raises(ValueError, match="variant"):
         adopt_runs.adopt(dest, "missing", ("screen", "ppo"), results)
+    assert sorted(results.rglob("*")) == before
     (results / "screen/CartPole-v1/ppo/seed_0/evals.csv").write_text("timesteps,mean_return\n0,1\n")
     with pytest.raises(ValueError, match=r"changed after it finished \(evals.csv\)"):
         adopt_runs.adopt(dest, "cand", ("screen", "ppo"), results)
+    assert sorted(results.rglob("*")) == before
 
 
 def test_an_existing_destination_is_never_overwritten(source: Path, tmp_path: Path) -> None:

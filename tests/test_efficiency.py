@@ -15,7 +15,7 @@ def test_target_is_the_iqm_of_each_seeds_last_five_evaluations() -> None:
     finals = np.array([7.0, 14.0, 21.0, 28.0])
     # IQM of four values: the mean of the middle two.
     assert efficiency.target_return(curves) == pytest.approx(np.mean(np.sort(finals)[1:3]))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="final_curves"):
         efficiency.target_return([])
 
 

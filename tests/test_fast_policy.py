@@ -224,7 +224,9 @@ class _DictEnv(gym.Env):
         return {"x": np.zeros(2, np.float32)}, {}
 
     def step(self, action):
-        return {"x": np.zeros(2, np.float32)}, 0.0, False, False, {}
+        # A reward that depends on the action, so the updates have a gradient to follow.
+        x = self.np_random.uniform(-1, 1, 2).astype(np.float32)
+        return {"x": x}, float(np.clip(action, -1, 1)[0]), False, False, {}
 
 
 @pytest.mark.parametrize(
@@ -244,8 +246,12 @@ class _DictEnv(gym.Env):
 def test_policies_the_route_does_not_know_keep_sb3s_methods_and_still_learn(make) -> None:
     model = make()
     assert model._fast_policy() is None
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(128)
     assert model.last_update_stats["n_samples"] > 0
+    after = list(model.policy.parameters())
+    assert all(th.isfinite(p).all() for p in after)
+    assert any(not th.equal(a, b) for a, b in zip(before, after, strict=True))  # the updates moved the networks
 
 
 def test_a_hook_on_the_policy_switches_the_route_off_so_the_hook_runs() -> None:
@@ -268,13 +274,19 @@ def test_clip_grad_norm_is_torchs_op_for_op() -> None:
         for p, q in zip(params, copies, strict=True):
             p.grad = scale * th.randn(p.shape, generator=generator)
             q.grad = p.grad.clone()
+        unclipped = [p.grad.clone() for p in params]
+        norm_before = float(th.linalg.vector_norm(th.cat([g.flatten() for g in unclipped])))
         clip_grad_norm_(params, 0.5)
         th.nn.utils.clip_grad_norm_(copies, 0.5)
         for p, q in zip(params, copies, strict=True):
             assert th.equal(p.grad, q.grad)
-        # Large gradients come out with norm 0.5; small ones (norm below 0.5) are left as they were.
+        # Large gradients (scale 1 and 50: norms near 28 and 1400) come out with norm 0.5; small ones (scale 1e-3,
+        # norm below 0.5) are left as they were, bit for bit.
         norm = float(th.linalg.vector_norm(th.cat([p.grad.flatten() for p in params])))
-        assert norm == pytest.approx(0.5, rel=1e-5) if scale > 1 else norm < 0.5
+        if scale >= 1:
+            assert norm_before > 0.5 and norm == pytest.approx(0.5, rel=1e-5)
+        else:
+            assert norm_before < 0.5 and all(th.equal(p.grad, g) for p, g in zip(params, unclipped, strict=True))
 
 
 def test_default_optimiser_is_sb3s_adam_with_the_fused_kernel_and_the_users_choice_is_kept(tmp_path: pathlib.Path) -> None:
@@ -406,14 +418,28 @@ def test_fused_adam_step_steps_aside_for_optimiser_hooks() -> None:
     assert FusedAdamStep.for_optimizer(optimizer) is not None
 
 
-def test_learning_with_the_adam_kernel_call_matches_optimizer_step(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("case", ["categorical", "gsde"])
+def test_learning_with_the_adam_kernel_call_matches_optimizer_step(case: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Policies off the written-out route: there the fused Adam's kernel call takes the steps (on the written-out
+    # route FlatAdam does, test_flat_adam.py). A spy shows it did, then the same learning without it.
     import sb3_offppo.offppo as offppo_module
 
-    fast = _model("gaussian", sampling="all", buffer_size=192)
+    taken: list[bool] = []
+    kernel_step = offppo_module.FusedAdamStep.step
+
+    def spy(self: FusedAdamStep) -> bool:
+        taken.append(kernel_step(self))
+        return taken[-1]
+
+    monkeypatch.setattr(offppo_module.FusedAdamStep, "step", spy)
+    fast = _model(case, sampling="all", buffer_size=192)
     fast.learn(192)
+    assert taken and all(taken)  # every step after the optimiser's first (its state exists from then on)
     monkeypatch.setattr(offppo_module.FusedAdamStep, "for_optimizer", classmethod(lambda cls, optimizer: None))
-    reference = _model("gaussian", sampling="all", buffer_size=192)
+    taken.clear()
+    reference = _model(case, sampling="all", buffer_size=192)
     reference.learn(192)
+    assert not taken
     for a, b in zip(fast.policy.parameters(), reference.policy.parameters(), strict=True):
         assert th.equal(a, b)
 

@@ -91,11 +91,15 @@ def test_newest_is_all_when_the_replay_holds_one_rollout() -> None:
 
 def test_newest_changes_log_std_under_reuse_and_keeps_the_setting_through_save_and_load(tmp_path) -> None:
     models = []
+    initial_weights = []
     for mode in ("all", "newest"):
         models.append(OffPolicyPPO("MlpPolicy", "Pendulum-v1", log_std_samples=mode, **SMALL))
+        initial_weights.append(models[-1].policy.action_net.weight.detach().clone())
         models[-1].learn(160)  # five rollouts into a 3-rollout replay
     assert not th.equal(models[0].policy.log_std, models[1].policy.log_std)
     # The mean is trained on the whole replay either way: its networks move in both.
+    for model, initial in zip(models, initial_weights, strict=True):
+        assert not th.equal(model.policy.action_net.weight, initial)
     models[1].save(tmp_path / "model.zip")
     loaded = OffPolicyPPO.load(tmp_path / "model.zip", env=models[1].get_env())
     assert loaded.log_std_samples == "newest"

@@ -76,15 +76,33 @@ def test_every_action_space_trains_off_policy(env: gym.Env) -> None:
     assert set(model.logger.name_to_value) >= PPO_TRAIN_KEYS | OFF_POLICY_KEYS
 
 
+def _policy_params(model: OffPolicyPPO) -> list[th.Tensor]:
+    return [p.detach().clone() for p in model.policy.parameters()]
+
+
+def _moved(before: list[th.Tensor], model: OffPolicyPPO) -> bool:
+    """Some parameter changed, and every one is finite: the updates trained the networks."""
+    after = list(model.policy.parameters())
+    assert all(th.isfinite(p).all() for p in after)
+    return any(not th.equal(a, b) for a, b in zip(before, after, strict=True))
+
+
 def test_image_and_dict_observations() -> None:
     image_env = FakeImageEnv(screen_height=36, screen_width=36, n_channels=1)
-    OffPolicyPPO("CnnPolicy", image_env, policy_kwargs=dict(features_extractor_kwargs=dict(features_dim=16)), **SMALL).learn(
-        64
-    )
+    image = OffPolicyPPO("CnnPolicy", image_env, policy_kwargs=dict(features_extractor_kwargs=dict(features_dim=16)), **SMALL)
+    before = _policy_params(image)
+    image.learn(64)
+    # Images are stored as they come (uint8, channel first after SB3's transpose), one row per step.
+    stored = image.replay_buffer.observations
+    assert stored.dtype == np.uint8 and stored.shape[1:] == (1, 1, 36, 36)
+    assert image.last_update_stats["n_samples"] > 0 and _moved(before, image)
     dict_env = SimpleMultiObsEnv(random_start=True)
-    model = OffPolicyPPO("MultiInputPolicy", dict_env, **SMALL).learn(96)
+    model = OffPolicyPPO("MultiInputPolicy", dict_env, **SMALL)
+    before = _policy_params(model)
+    model.learn(96)
     assert isinstance(model.replay_buffer.observations, dict)
     assert model.replay_buffer.observations["img"].dtype == np.uint8
+    assert model.last_update_stats["n_samples"] > 0 and _moved(before, model)
 
 
 @pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
@@ -428,7 +446,7 @@ def test_load_with_other_number_of_envs_builds_a_matching_replay(tmp_path: pathl
 
 @pytest.mark.parametrize("sampling", ["stratified", "uniform", "newest_plus_uniform", "all"])
 @pytest.mark.parametrize("advantage", ["paper", "gae"])
-def test_sampling_modes_and_advantages(sampling: str, advantage: str) -> None:
+def test_every_sampling_mode_with_either_advantage_trains_on_its_sample_count(sampling: str, advantage: str) -> None:
     model = OffPolicyPPO(
         "MlpPolicy", "Pendulum-v1", buffer_size=96, sampling=sampling, segment_length=16, advantage=advantage, **SMALL
     ).learn(4 * 32)

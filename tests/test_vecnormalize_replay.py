@@ -31,18 +31,34 @@ def set_rng_state(state: dict[str, Any]) -> None:
     th.set_rng_state(state["torch"])
 
 
-def test_replay_stores_raw_data_and_updates_normalise_it_with_the_current_statistics() -> None:
+def test_replay_stores_raw_data_and_updates_normalise_it_with_the_current_statistics(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     env = normalized_env(seed=1)
-    model = OffPolicyPPO("MlpPolicy", env, **SETTINGS).learn(2 * 64 * 2)
+    model = OffPolicyPPO("MlpPolicy", env, **SETTINGS)
+    updates: list[Any] = []
+    recompute = model._recompute_targets
+
+    def spy(data: Any) -> Any:
+        updates.append(data)  # what the update trains on
+        return recompute(data)
+
+    monkeypatch.setattr(model, "_recompute_targets", spy)
+    model.learn(2 * 64 * 2)
     replay = model.replay_buffer
-    stored = replay.observations[: replay.size()]
+    rows = (replay._oldest_row() + np.arange(replay.size())) % replay.capacity  # oldest first, as sampling="all"
+    stored, stored_rewards = replay.observations[rows], replay.rewards[rows]
     # Pendulum's raw observations are cos, sin in [-1, 1] and the angular velocity in [-8, 8]; normalised ones are
     # centred on the running mean: the stored ones are the raw ones.
     assert np.all(np.abs(stored[..., :2]) <= 1.0 + 1e-6) and np.abs(stored[..., 2]).max() > 1.0
-    assert np.all(replay.rewards[: replay.size()] <= 0.0)  # Pendulum's raw rewards are costs, <= 0
-    np.testing.assert_allclose(
-        env.normalize_obs(stored), np.clip((stored - env.obs_rms.mean) / np.sqrt(env.obs_rms.var + env.epsilon), -10, 10)
-    )
+    assert np.all(stored_rewards <= 0.0)  # Pendulum's raw rewards are costs, <= 0
+    # The last update ran after the last env step, so with the statistics as they are now: VecNormalize's formulas
+    # written out (obs: centred and scaled by obs_rms, clipped at clip_obs; rewards: scaled by ret_rms).
+    expected_obs = np.clip((stored - env.obs_rms.mean) / np.sqrt(env.obs_rms.var + env.epsilon), -env.clip_obs, env.clip_obs)
+    expected_rewards = np.clip(stored_rewards / np.sqrt(env.ret_rms.var + env.epsilon), -env.clip_reward, env.clip_reward)
+    np.testing.assert_allclose(updates[-1].observations.numpy(), expected_obs, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(updates[-1].rewards.numpy(), expected_rewards, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(expected_obs, stored)  # the statistics moved the data: the check can tell them apart
     env.close()
 
 

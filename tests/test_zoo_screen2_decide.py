@@ -195,15 +195,21 @@ def test_zoo_screen6_reads_swimmer_from_zoo_swimmer_and_needs_four_passes(
     """The candidate's Swimmer seeds are zoo_swimmer's offppo_zoo_geppo_clip (the same spec): they decide that task,
     and a zoo_screen6 Swimmer folder, were there one, is not read. Four passes of five qualify, three do not."""
     scale = {"ppo_zoo": 1.0, "offppo_zoo": 0.9, "offppo_zoo_geppo_steps": 1.2}
-    four = tmp_path / "four"
-    write(four, scale, envs=(*TASKS3, "Ant-v4"))
-    write(four, {"offppo_zoo_geppo_clip": 1.1}, envs=("Swimmer-v4",))
-    write(four, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
-    write(four, {"offppo_zoo_geppo_steps": 0.1}, envs=("Swimmer-v4",))  # a zoo_screen6 Swimmer folder: not read
     below = {("Ant-v4", "offppo_zoo_geppo_steps"): 0.5}
-    out = run_script(four, monkeypatch, capsys, SCRIPT6)
+    five = tmp_path / "five"
+    write(five, scale, envs=(*TASKS3, "Ant-v4"))
+    write(five, {"offppo_zoo_geppo_clip": 1.1}, envs=("Swimmer-v4",))
+    write(five, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
+    write(five, {"offppo_zoo_geppo_steps": 0.1}, envs=("Swimmer-v4",))  # a zoo_screen6 Swimmer folder: not read
+    out = run_script(five, monkeypatch, capsys, SCRIPT6)
     assert "| Swimmer-v4 | offppo_zoo_geppo_steps (zoo_swimmer/offppo_zoo_geppo_clip) | 1760 (1760, 1760, 1760) |" in out
     assert "offppo_zoo_geppo_steps: passes on 5 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_geppo_steps" in out
+    four = tmp_path / "four"  # Ant below: four passes, the fewest that qualify
+    write(four, scale, envs=(*TASKS3, "Ant-v4"), task_scale=below)
+    write(four, {"offppo_zoo_geppo_clip": 1.1}, envs=("Swimmer-v4",))
+    write(four, {"ppo_zoo": 1.0, "offppo_zoo": 0.9}, envs=("Swimmer-v4",))
+    out = run_script(four, monkeypatch, capsys, SCRIPT6)
+    assert "offppo_zoo_geppo_steps: passes on 4 of 5 tasks" in out and "replaces offppo_zoo: offppo_zoo_geppo_steps" in out
     three = tmp_path / "three"
     write(three, scale, envs=(*TASKS3, "Ant-v4"), task_scale=below)
     write(three, {"offppo_zoo_geppo_clip": 0.5}, envs=("Swimmer-v4",))
