@@ -383,6 +383,7 @@ class BehaviourReplayBuffer:
         length: int,
         current_rollout: int,
         env: VecNormalize | None = None,
+        normalize_observations: bool = True,
     ) -> ReplaySegments:
         """Gather segments ``[start, start + length)`` of the given columns as ``[L, B]`` tensors.
 
@@ -391,6 +392,8 @@ class BehaviourReplayBuffer:
         :param length: ``L``.
         :param current_rollout: index of the newest rollout, for ``ages``.
         :param env: VecNormalize whose current statistics normalise observations and rewards.
+        :param normalize_observations: with ``env``, whether the stored observations are its original ones (to be
+            normalised now) or already the policy's (stored as it saw them); rewards are normalised either way.
         """
         self.flush_log_probs()
         size = self.size()
@@ -429,10 +432,11 @@ class BehaviourReplayBuffer:
 
         rewards = self.rewards[rows, cols]
         if env is not None:
-            observations = env.normalize_obs(observations)
-            bootstrap = env.normalize_obs(bootstrap)
-            if terminal_list:
-                terminal = env.normalize_obs(terminal)
+            if normalize_observations:
+                observations = env.normalize_obs(observations)
+                bootstrap = env.normalize_obs(bootstrap)
+                if terminal_list:
+                    terminal = env.normalize_obs(terminal)
             rewards = env.normalize_reward(rewards).astype(np.float32)
 
         ages = current_rollout - self.rollout_ids[rows]

@@ -3,6 +3,7 @@
 import functools
 import io
 import pathlib
+import warnings
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
@@ -15,7 +16,7 @@ from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticP
 from stable_baselines3.common.save_util import load_from_pkl, load_from_zip_file, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
 from stable_baselines3.common.utils import FloatSchedule, explained_variance, obs_as_tensor
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from torch.nn import functional as F
 
 from sb3_offppo.buffers import BehaviourReplayBuffer, NewestRollout, Observation, ReplaySegments
@@ -103,20 +104,44 @@ def stratified_segment_length(n_steps: int, n_rollouts: int) -> int:
     return max(d for d in range(1, limit + 1) if n_steps % d == 0)
 
 
-def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
-    """Raise ``ValueError`` unless ``value`` is a number in ``[low, high]`` (``(low, high]`` if ``low_open``)."""
+def _check_float(name: str, value: Any, low: float, high: float, low_open: bool = False, finite: bool = True) -> None:
+    """Raise ``ValueError`` unless ``value`` is a number (numpy's too, as PPO takes them) in ``[low, high]``
+    (``(low, high]`` if ``low_open``); ``finite=False`` admits ``inf`` where ``high`` is ``inf`` (no clipping, no
+    truncation, no early stop: what PPO's ``max_grad_norm`` and ``target_kl`` accept)."""
     if callable(value):
         return  # schedules are checked when evaluated by SB3
-    bracket = "(" if low_open else "["
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    ok = ok and not np.isnan(value) and (not finite or np.isfinite(value))
     ok = ok and (value > low if low_open else value >= low) and value <= high
     if not ok:
-        raise ValueError(f"{name} must be a number in {bracket}{low}, {high}], got {value!r}")
+        bracket = "(" if low_open else "["
+        top = f"{high}]" if high < np.inf or not finite else f"{high})"
+        raise ValueError(f"{name} must be a {'finite ' if finite else ''}number in {bracket}{low}, {top}, got {value!r}")
 
 
 def _check_int(name: str, value: Any, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+#: Arguments that numpy scalars may give (they pass the checks, as PPO takes them), kept as Python numbers: torch's
+#: ``split`` rejects a numpy batch size.
+INT_ARGUMENTS = ("n_steps", "batch_size", "n_epochs", "segment_length", "buffer_size")
+FLOAT_ARGUMENTS = (
+    "gamma",
+    "gae_lambda",
+    "ent_coef",
+    "vf_coef",
+    "max_grad_norm",
+    "target_kl",
+    "rho_bar",
+    "c_bar",
+    "weight_cap",
+    "min_rollout_ess",
+    "learning_rate",
+    "clip_range",
+    "clip_range_vf",
+)
 
 
 class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
@@ -243,6 +268,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param seed: Seed for the pseudo random generators
     :param device: Device (cpu, cuda, ...) on which the code should be run.
         Setting it to auto, the code will be run on the GPU if possible.
+    :param rollout_buffer_class: PPO's argument, accepted only as ``None``: the data lives in the replay
+        (``buffer_size``, ``sampling``), ``BehaviourReplayBuffer``, which keeps what V-trace needs
+    :param rollout_buffer_kwargs: likewise ``None`` only
     :param _init_setup_model: Whether or not to build the network at the creation of the instance
     """
 
@@ -260,6 +288,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     # after a compile of ~20 s per minibatch shape;
     # losses and gradients then equal the eager step's to rounding, no longer bit for bit. Not saved.
     compile_gradient_step: bool = False
+    # Whether the warning of _original_observations_env was given (once per model).
+    _warned_stale_normalization: bool = False
 
     def __init__(
         self,
@@ -280,6 +310,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         max_grad_norm: float = 0.5,
         use_sde: bool = False,
         sde_sample_freq: int = -1,
+        rollout_buffer_class: type | None = None,
+        rollout_buffer_kwargs: dict[str, Any] | None = None,
         target_kl: float | None = None,
         lr_adaptation: str | None = "tv",
         lr_target: float | None = None,
@@ -304,6 +336,13 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        for name, value in (("rollout_buffer_class", rollout_buffer_class), ("rollout_buffer_kwargs", rollout_buffer_kwargs)):
+            if value is not None:
+                raise ValueError(
+                    f"{name} is PPO's; OffPolicyPPO keeps its data in its own replay (BehaviourReplayBuffer, with the "
+                    f"behaviour log-probabilities V-trace needs): size it with buffer_size and choose what an update "
+                    f"uses with sampling, got {name}={value!r}"
+                )
         super().__init__(
             policy,
             env,
@@ -373,13 +412,13 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             _check_float("clip_range_vf", self.clip_range_vf, 0.0, np.inf, low_open=True)
         _check_float("ent_coef", self.ent_coef, 0.0, np.inf)
         _check_float("vf_coef", self.vf_coef, 0.0, np.inf)
-        _check_float("max_grad_norm", self.max_grad_norm, 0.0, np.inf, low_open=True)
+        _check_float("max_grad_norm", self.max_grad_norm, 0.0, np.inf, low_open=True, finite=False)
         if self.target_kl is not None:
-            _check_float("target_kl", self.target_kl, 0.0, np.inf, low_open=True)
-        _check_float("rho_bar", self.rho_bar, 0.0, np.inf, low_open=True)
-        _check_float("c_bar", self.c_bar, 0.0, np.inf, low_open=True)
+            _check_float("target_kl", self.target_kl, 0.0, np.inf, low_open=True, finite=False)
+        _check_float("rho_bar", self.rho_bar, 0.0, np.inf, low_open=True, finite=False)
+        _check_float("c_bar", self.c_bar, 0.0, np.inf, low_open=True, finite=False)
         if self.weight_cap is not None:
-            _check_float("weight_cap", self.weight_cap, 0.0, np.inf, low_open=True)
+            _check_float("weight_cap", self.weight_cap, 0.0, np.inf, low_open=True, finite=False)
         if self.sampling not in SAMPLING_MODES:
             raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {self.sampling!r}")
         if self.log_std_samples not in LOG_STD_SAMPLES:
@@ -403,6 +442,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             _check_int("buffer_size", self.buffer_size, 1)
         if self.min_rollout_ess is not None:
             _check_float("min_rollout_ess", self.min_rollout_ess, 0.0, 1.0, low_open=True)
+        for name in INT_ARGUMENTS:
+            if isinstance(getattr(self, name), np.integer):
+                setattr(self, name, int(getattr(self, name)))
+        for name in FLOAT_ARGUMENTS:
+            if isinstance(getattr(self, name), (np.integer, np.floating)) and not isinstance(getattr(self, name), float):
+                setattr(self, name, float(getattr(self, name)))
 
     def _validate_env_arguments(self) -> None:
         """Checks that need the spaces and the number of envs (run when the model is built)."""
@@ -524,6 +569,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         """
         try:
             loaded = load_from_pkl(path, self.verbose)
+        except FileNotFoundError:
+            raise  # as SB3's load_replay_buffer
         except Exception as error:
             raise ValueError(f"could not read a replay buffer from {path!r}: {error}") from error
         if not isinstance(loaded, BehaviourReplayBuffer):
@@ -552,11 +599,17 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         start = path.tell() if isinstance(path, io.BufferedIOBase) else None
         try:
             data, _, _ = load_from_zip_file(path, custom_objects=custom_objects, device="cpu")
+        except FileNotFoundError:
+            raise  # as SB3's load: code that catches it to start a new model keeps working
         except Exception as error:
             raise ValueError(f"could not read an OffPolicyPPO model from {path!r}: {error}") from error
         missing = [key for key in ("sampling", "rho_bar", "advantage", "_n_rollouts") if key not in (data or {})]
         if missing:
-            raise ValueError(f"{path!r} was not saved by OffPolicyPPO (it has no {', '.join(missing)})")
+            raise ValueError(
+                f"{path!r} was not saved by OffPolicyPPO (it has no {', '.join(missing)}). To start OffPolicyPPO from "
+                "a PPO model's weights, build one with the same policy and spaces and call "
+                "model.set_parameters(path); PPO.load reads a file OffPolicyPPO saved"
+            )
         if isinstance(path, io.BufferedIOBase) and start is not None:
             path.seek(start)
         # SB3 builds the model with this class's defaults and overrides them with the file's data; a key
@@ -601,8 +654,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         Follows SB3 2.9.2 ``OnPolicyAlgorithm.collect_rollouts``. What differs:
         - only the actor runs (no value is needed at collection: values are recomputed at update);
         - stored: the unclipped action, ``log mu``, terminated and truncated separately, the
-          terminal observation of truncated steps, and under VecNormalize the original observations
-          (terminal ones too: ``terminal_observation.py``) and rewards; no ``gamma * V(terminal_obs)``
+          terminal observation of truncated steps, and under VecNormalize the original rewards and, where no
+          wrapper above it changes the observation space (``_original_observations_env``), the original
+          observations (terminal ones too: ``terminal_observation.py``); no ``gamma * V(terminal_obs)``
           is folded into rewards;
         - the step is stored before ``callback.on_step()``, so a callback that stops training
           leaves a replay consistent with the env; with ``sampling="stratified"`` the next call completes
@@ -616,10 +670,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self.policy.set_training_mode(False)
 
         vec_normalize = self.get_vec_normalize_env()
-        if vec_normalize is not None:
+        # Its original observations, where the replay keeps them (normalised at each update); None otherwise.
+        original_obs_env = self._original_observations_env()
+        if original_obs_env is not None:
             # VecNormalize clips the terminal observations it passes on: keep the original ones (terminal_observation.py).
-            keep_original_terminal_observations(vec_normalize)
-        last_original_obs = vec_normalize.get_original_obs() if vec_normalize is not None else self._last_obs
+            keep_original_terminal_observations(original_obs_env)
+        last_original_obs = original_obs_env.get_original_obs() if original_obs_env is not None else self._last_obs
         # The env may have been reset or replaced since the replay's newest step: cut the stream there.
         rollout_buffer.mark_stream_break(last_original_obs)  # type: ignore[arg-type]
         # A rollout that a callback (or an exception) stopped is completed instead of followed by a new one, where
@@ -681,12 +737,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 new_obs, rewards, dones, infos = env.step(clipped_actions)
                 self.num_timesteps += env.num_envs
 
-                new_original_obs: Any
-                if vec_normalize is not None:
-                    new_original_obs = vec_normalize.get_original_obs()
-                    original_rewards = vec_normalize.get_original_reward()
-                else:
-                    new_original_obs, original_rewards = new_obs, rewards
+                new_original_obs: Any = original_obs_env.get_original_obs() if original_obs_env is not None else new_obs
+                original_rewards = vec_normalize.get_original_reward() if vec_normalize is not None else rewards
                 self._check_finite(new_original_obs, original_rewards)
 
                 truncated = np.array(
@@ -701,7 +753,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                         # No terminal observation to bootstrap from: treat as a termination.
                         truncated[idx], terminated[idx] = False, True
                         continue
-                    if vec_normalize is not None:
+                    if original_obs_env is not None:
                         terminal_obs = infos[idx][ORIGINAL_TERMINAL_OBSERVATION_KEY]
                     terminal_observations[idx] = terminal_obs
 
@@ -732,7 +784,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             rollout_buffer.flush_log_probs()
         self._stopped_rollout = None
 
-        callback.update_locals(locals())
+        # At the rollout's end a callback written for PPO reads self.locals["rollout_buffer"] as the rollout just
+        # collected: the view model.rollout_buffer gives, not the whole replay (within the loop the local is the
+        # replay, kept so as not to build a view every step).
+        callback.update_locals({**locals(), "rollout_buffer": self.rollout_buffer})
         callback.on_rollout_end()
         return True
 
@@ -787,8 +842,37 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
                 starts = np.concatenate([newest_starts, starts])
                 env_indices = np.concatenate([newest_envs, env_indices])
         return replay.sample_segments(
-            starts, env_indices, length, current_rollout=self._n_rollouts - 1, env=self.get_vec_normalize_env()
+            starts,
+            env_indices,
+            length,
+            current_rollout=self._n_rollouts - 1,
+            env=self.get_vec_normalize_env(),
+            normalize_observations=self._original_observations_env() is not None,
         )
+
+    def _original_observations_env(self) -> VecNormalize | None:
+        """The VecNormalize whose original observations the replay keeps, to normalise them at each update with the
+        statistics of then; ``None`` where it keeps the observations the policy saw.
+
+        The original observations are the model's only where no wrapper above VecNormalize changes the observation
+        space. VecTransposeImage (which SB3 adds over a VecNormalize of images) and VecFrameStack (rl-zoo3 stacks
+        over its VecNormalize) do: their originals are HWC or single frames, not what the policy acts on. There the
+        replay keeps the policy's observations, normalised with the statistics of their collection, as PPO's rollout
+        buffer does (rewards are still stored original and normalised at each update). SB3's off-policy algorithms
+        store the originals whatever the order and fail on it (SB3 issues #693, #819)."""
+        vec_normalize = self.get_vec_normalize_env()
+        if vec_normalize is None or vec_normalize.observation_space == self.observation_space:
+            return vec_normalize
+        if vec_normalize.norm_obs and not self._warned_stale_normalization:
+            warnings.warn(
+                "VecNormalize sits below a wrapper that changes the observation space (VecFrameStack or "
+                "VecTransposeImage): the replay keeps the observations as the policy saw them, normalised with the "
+                "statistics of their collection time, not renormalised at each update. For the latter, wrap "
+                "VecNormalize outermost: VecNormalize(VecFrameStack(venv, n)).",
+                stacklevel=2,
+            )
+            self._warned_stale_normalization = True
+        return None
 
     @staticmethod
     def _flatten_obs(obs: th.Tensor | TensorDict, leading: int) -> th.Tensor | TensorDict:

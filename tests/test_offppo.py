@@ -3,6 +3,7 @@
 import io
 import pathlib
 import pickle
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -287,9 +288,22 @@ def test_corrupted_or_foreign_model_file_raises(tmp_path: pathlib.Path) -> None:
         OffPolicyPPO.load(tmp_path / "bad.zip")
     from stable_baselines3 import PPO
 
-    PPO("MlpPolicy", "Pendulum-v1", n_steps=32, batch_size=16).save(tmp_path / "ppo.zip")
-    with pytest.raises(ValueError, match="not saved by OffPolicyPPO"):
+    ppo = PPO("MlpPolicy", "Pendulum-v1", n_steps=32, batch_size=16, seed=0).learn(64)
+    ppo.save(tmp_path / "ppo.zip")
+    with pytest.raises(ValueError, match=r"not saved by OffPolicyPPO.*set_parameters"):
         OffPolicyPPO.load(tmp_path / "ppo.zip")
+    # The route the message names: PPO's weights in an OffPolicyPPO with the same policy act as PPO does.
+    started = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL)
+    started.set_parameters(str(tmp_path / "ppo.zip"))
+    observations = np.random.default_rng(0).uniform(-1, 1, (8, 3)).astype(np.float32)
+    np.testing.assert_array_equal(
+        started.predict(observations, deterministic=True)[0], ppo.predict(observations, deterministic=True)[0]
+    )
+    # A missing file is SB3's FileNotFoundError, for the model and the replay alike.
+    with pytest.raises(FileNotFoundError):
+        OffPolicyPPO.load(tmp_path / "no_such_model.zip")
+    with pytest.raises(FileNotFoundError):
+        started.load_replay_buffer(tmp_path / "no_such_replay.pkl")
     # A model saved to a stream loads from that stream.
     import io
 
@@ -358,12 +372,40 @@ def test_identity_env_is_solved() -> None:
         (dict(lr_adaptation="tv", lr_bounds=(0.0, 1e-2)), "lr_bounds"),
         (dict(lr_adaptation=None, lr_target=0.01), "lr_target"),  # a target without a rule to use it
         (dict(lr_adaptation="tv", lr_target=0.0), "lr_target"),  # the default rule
+        (dict(gamma=float("nan")), "gamma"),
+        (dict(learning_rate=float("inf")), "learning_rate"),
+        (dict(clip_range=float("inf")), "clip_range"),
+        (dict(batch_size=np.bool_(True)), "batch_size"),
+        (dict(n_epochs=np.float64(2.0)), "n_epochs"),
+        (dict(rollout_buffer_class=object), "rollout_buffer_class.*buffer_size"),  # PPO's: says what to use instead
+        (dict(rollout_buffer_kwargs={}), "rollout_buffer_kwargs"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_parameter(kwargs: dict, name: str) -> None:
     params = {**dict(n_steps=32, batch_size=16), **kwargs}
     with pytest.raises(ValueError, match=name):
         OffPolicyPPO("MlpPolicy", "CartPole-v1", **params)
+
+
+def test_numpy_numbers_are_taken_as_ppo_takes_them() -> None:
+    # numpy scalars (a grid or an Optuna sampler gives them) train as the same Python numbers do.
+    numpy_args = dict(n_steps=np.int64(32), batch_size=np.int32(16), n_epochs=np.int64(2), gamma=np.float32(0.99))
+    python_args = dict(n_steps=32, batch_size=16, n_epochs=2, gamma=float(np.float32(0.99)))
+    models = [OffPolicyPPO("MlpPolicy", "Pendulum-v1", seed=0, **args).learn(96) for args in (numpy_args, python_args)]
+    assert type(models[0].batch_size) is int and type(models[0].gamma) is float
+    for a, b in zip(models[0].policy.parameters(), models[1].policy.parameters(), strict=True):
+        assert th.equal(a, b)
+
+
+def test_infinite_bounds_mean_no_clip_no_truncation_and_no_early_stop() -> None:
+    # inf where PPO takes it (max_grad_norm, target_kl) and where it means no truncation (rho_bar, c_bar,
+    # weight_cap): the same training as bounds no value reaches (1e10) and no target_kl or cap at all.
+    infinite = dict(max_grad_norm=np.inf, target_kl=np.inf, rho_bar=np.inf, c_bar=np.inf, weight_cap=np.inf)
+    unreached = dict(max_grad_norm=1e10, target_kl=None, rho_bar=1e10, c_bar=1e10, weight_cap=None)
+    models = [OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL, **args).learn(160) for args in (infinite, unreached)]
+    assert models[0].last_update_stats["data_age"] > 0  # replayed data: the weights are not all 1
+    for a, b in zip(models[0].policy.parameters(), models[1].policy.parameters(), strict=True):
+        assert th.equal(a, b)
 
 
 def test_unsupported_spaces_raise_value_error() -> None:
@@ -800,19 +842,25 @@ def test_stratified_uses_every_transition_once_across_a_stopped_rollout(n_envs: 
 
 
 class ReadsRolloutBuffer(BaseCallback):
-    """A callback written for SB3's PPO: at each rollout's end it reads ``model.rollout_buffer``."""
+    """A callback written for SB3's PPO: at each rollout's end it reads ``model.rollout_buffer`` (``seen``) and
+    ``self.locals["rollout_buffer"]`` (``seen_in_locals``), which are the same buffer in PPO."""
 
     FIELDS = ("observations", "actions", "rewards", "log_probs", "episode_starts")
 
     def __init__(self) -> None:
         super().__init__()
         self.seen: list[dict] = []
+        self.seen_in_locals: list[dict] = []
+
+    @classmethod
+    def read(cls, buffer: Any) -> dict:
+        seen = {name: np.array(getattr(buffer, name), copy=True) for name in cls.FIELDS}
+        seen.update(size=buffer.size(), buffer_size=buffer.buffer_size, n_envs=buffer.n_envs, full=buffer.full)
+        return seen
 
     def _on_rollout_end(self) -> None:
-        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
-        seen = {name: np.array(getattr(buffer, name), copy=True) for name in self.FIELDS}
-        seen.update(size=buffer.size(), buffer_size=buffer.buffer_size, n_envs=buffer.n_envs, full=buffer.full)
-        self.seen.append(seen)
+        self.seen.append(self.read(self.model.rollout_buffer))  # type: ignore[attr-defined]
+        self.seen_in_locals.append(self.read(self.locals["rollout_buffer"]))
 
     def _on_step(self) -> bool:
         return True
@@ -836,11 +884,12 @@ def test_rollout_buffer_holds_the_rollout_as_ppos_does(env_id: str, n_envs: int)
     if env_id == "CartPole-v1":
         assert any(seen["episode_starts"][1:].any() for seen in ppo_reader.seen)  # episodes ended inside a rollout
     same_trajectory = 3 if n_envs == 1 else 1
-    for expected, got in zip(ppo_reader.seen[:same_trajectory], offppo_reader.seen, strict=False):
-        assert (got["size"], got["buffer_size"], got["n_envs"], got["full"]) == (64, 64, n_envs, True)
-        for name in ReadsRolloutBuffer.FIELDS:
-            assert got[name].shape == expected[name].shape, name
-            np.testing.assert_allclose(got[name], expected[name], rtol=1e-5, atol=1e-6, err_msg=name)
+    for seen in (offppo_reader.seen, offppo_reader.seen_in_locals):
+        for expected, got in zip(ppo_reader.seen[:same_trajectory], seen, strict=False):
+            assert (got["size"], got["buffer_size"], got["n_envs"], got["full"]) == (64, 64, n_envs, True)
+            for name in ReadsRolloutBuffer.FIELDS:
+                assert got[name].shape == expected[name].shape, name
+                np.testing.assert_allclose(got[name], expected[name], rtol=1e-5, atol=1e-6, err_msg=name)
 
 
 def test_rollout_buffer_of_a_longer_replay_is_its_newest_rollout_and_says_what_it_lacks() -> None:

@@ -3,13 +3,17 @@ statistics at each update; a model saved with its statistics and its replay cont
 
 import pathlib
 import random
+import warnings
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize, VecTransposeImage
 
 from sb3_offppo import OffPolicyPPO
 
@@ -119,3 +123,73 @@ def test_model_saved_with_its_statistics_and_replay_continues_exactly(
     assert_same(loaded.lr_scale, uninterrupted.lr_scale)
     loaded_env.close()
     uninterrupted_env.close()
+
+
+class _ChannelImages(gym.Env):
+    """36x36 HWC images whose channel c is 50 * (c + 1) everywhere but one moving pixel: a stored image whose channel
+    axis were scrambled would show other values in a channel."""
+
+    observation_space = spaces.Box(0, 255, (36, 36, 3), np.uint8)
+    action_space = spaces.Discrete(2)
+
+    def _obs(self) -> np.ndarray:
+        image = np.broadcast_to(np.array([50, 100, 150], np.uint8), (36, 36, 3)).copy()
+        image[self._t % 36, 0, :] = 255
+        return image
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self._t += 1
+        return self._obs(), float(action), False, self._t >= 20, {}
+
+
+class _SeenObservations(BaseCallback):
+    """The observation each step's transition starts from, as the policy acted on it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: list[np.ndarray] = []
+
+    def _on_rollout_start(self) -> None:
+        self.pending = np.array(self.model._last_obs)
+
+    def _on_step(self) -> bool:
+        self.seen.append(self.pending)
+        self.pending = np.array(self.locals["new_obs"])
+        return True
+
+
+def test_images_under_vecnormalize_are_stored_as_the_policy_saw_them() -> None:
+    # SB3 wraps VecTransposeImage over the user's VecNormalize: VecNormalize's originals are HWC, the policy's CHW.
+    env = VecNormalize(make_vec_env(_ChannelImages, n_envs=1, seed=0), norm_obs=False)
+    model = OffPolicyPPO("CnnPolicy", env, n_steps=32, batch_size=16, n_epochs=1, buffer_size=64, seed=0)
+    assert isinstance(model.get_env(), VecTransposeImage)
+    seen = _SeenObservations()
+    model.learn(64, callback=seen)
+    stored = model.replay_buffer.observations[:64, 0]  # [steps, C, H, W]
+    np.testing.assert_array_equal(stored, np.stack(seen.seen)[:, 0])
+    for channel, value in enumerate((50, 100, 150)):
+        assert set(np.unique(stored[:, channel])) == {value, 255}
+
+
+def test_frames_stacked_over_vecnormalize_are_stored_as_the_policy_saw_them_with_a_warning() -> None:
+    # rl-zoo3's order: VecNormalize, then VecFrameStack over it. The originals are single frames, the policy's four.
+    env = VecFrameStack(VecNormalize(make_vec_env("Pendulum-v1", n_envs=2, seed=0), gamma=0.99), n_stack=4)
+    model = OffPolicyPPO("MlpPolicy", env, n_steps=32, batch_size=16, n_epochs=1, buffer_size=3 * 64, seed=0)
+    seen = _SeenObservations()
+    with pytest.warns(UserWarning, match="VecNormalize outermost"):
+        model.learn(3 * 64, callback=seen)
+    replay = model.replay_buffer
+    rows = (replay._oldest_row() + np.arange(replay.size())) % replay.capacity
+    np.testing.assert_array_equal(replay.observations[rows], np.stack(seen.seen))
+    assert replay.observations.shape[-1] == 12 and np.isfinite(model.last_update_stats["value_loss"])
+    # VecNormalize outermost keeps the originals, renormalised at each update, and does not warn.
+    outer = VecNormalize(VecFrameStack(make_vec_env("Pendulum-v1", n_envs=2, seed=0), n_stack=4), gamma=0.99)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        kept = OffPolicyPPO("MlpPolicy", outer, n_steps=32, batch_size=16, n_epochs=1, seed=0).learn(64)
+    assert kept._original_observations_env() is outer
