@@ -219,7 +219,9 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     :param lr_adaptation_scope: Which parameters the rule's rate applies to: ``"all"`` (SB3's one optimizer rate
         for the policy and the value function, as rl_games and rsl_rl) or ``"policy"`` (GePPO's: the value
         function's parameters get a parameter group of their own that follows the learning-rate schedule
-        unscaled, logged as ``train/value_learning_rate``; GePPO's critic has a fixed 3e-4)
+        unscaled, logged as ``train/value_learning_rate``; GePPO's critic has a fixed 3e-4). SB3's ``PPO.load``
+        cannot read a model saved with ``"policy"`` (two optimiser groups): load it with ``OffPolicyPPO.load`` and
+        copy ``model.policy.state_dict()`` into a PPO's ``policy``
     :param log_std_change_limit: Bound on the change of the Gaussian policy's ``log_std`` parameter per update
         (:mod:`sb3_offppo.std_bound`): after every optimiser step it is projected into ``log_std_old +- limit``, so
         the std changes by at most ``exp(limit)`` per update (``None``: no bound). Box actions only.
@@ -608,7 +610,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             raise ValueError(
                 f"{path!r} was not saved by OffPolicyPPO (it has no {', '.join(missing)}). To start OffPolicyPPO from "
                 "a PPO model's weights, build one with the same policy and spaces and call "
-                "model.set_parameters(path); PPO.load reads a file OffPolicyPPO saved"
+                "model.set_parameters(path)"
             )
         if isinstance(path, io.BufferedIOBase) and start is not None:
             path.seek(start)

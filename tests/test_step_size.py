@@ -208,6 +208,17 @@ def test_policy_scope_survives_save_and_load(tmp_path: pathlib.Path) -> None:
         assert th.equal(state["exp_avg"], saved[key]["exp_avg"])
     loaded.learn(64, reset_num_timesteps=False)
     assert loaded.policy.optimizer.param_groups[1]["lr"] == pytest.approx(3e-4)
+    # SB3's PPO.load cannot read the two optimiser groups; the policy's weights reach a PPO as the docstring says.
+    from stable_baselines3 import PPO
+
+    with pytest.raises(ValueError, match="parameter groups"):
+        PPO.load(tmp_path / "model.zip")
+    ppo = PPO("MlpPolicy", model.get_env(), n_steps=64, batch_size=16)
+    ppo.policy.load_state_dict(loaded.policy.state_dict())
+    observations = np.random.default_rng(0).uniform(-1, 1, (8, 3)).astype(np.float32)
+    np.testing.assert_array_equal(
+        ppo.predict(observations, deterministic=True)[0], loaded.predict(observations, deterministic=True)[0]
+    )
 
 
 @pytest.mark.parametrize(
