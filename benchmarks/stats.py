@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.run_data import Run
-from benchmarks.storage import read_json
+from benchmarks.storage import read_json, run_status
 
 #: Table 1 thresholds of the paper (Wang et al. 2019's), by task.
 THRESHOLDS: dict[str, float] = {
@@ -207,6 +207,8 @@ def seed_scores(results: Path, grid: str, env_id: str, variant: str, seeds: Iter
         run_dir = results / grid / env_id / variant / f"seed_{seed}"
         if not (run_dir / "done.json").exists():
             return None
+        if run_status(run_dir)[0] == "corrupted":  # a decision must not read files changed after the run finished
+            raise ValueError(f"{run_dir} is corrupted: its result files changed after it finished (done.json's digests)")
         returns = pd.read_csv(run_dir / "evals.csv")["mean_return"].to_numpy()
         diverged = "diverged" in read_json(run_dir / "done.json")
         rows.append((returns.mean(), returns[-5:].mean(), float(diverged), returns.max()))

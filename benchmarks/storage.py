@@ -284,21 +284,49 @@ def run_lock(run_dir: Path) -> Any:
     try:
         with open(fd, "w", encoding="utf-8") as f:
             f.write(mine)
-        os.link(tmp_name, lock)
-    except FileExistsError:
-        with contextlib.suppress(OSError, ValueError, KeyError):
-            owner = read_json(lock)
-            if owner["host"] == host and owner["pid"] != pid and _pid_alive(int(owner["pid"])):
-                raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}") from None
-            if owner["host"] != host and time.time() - lock.stat().st_mtime < 24 * 3600:
-                raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)") from None
-        atomic_write_text(lock, mine)  # a stale lock (dead process, or our own): take it over
+        _acquire(run_dir, lock, Path(tmp_name), mine, host, pid)
     finally:
         Path(tmp_name).unlink(missing_ok=True)
     try:
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            if lock.read_text(encoding="utf-8") == mine:  # ours: a lock another runner took over is left to it
+                lock.unlink()
+
+
+def _acquire(run_dir: Path, lock: Path, complete: Path, mine: str, host: str, pid: int) -> None:
+    """Take ``lock``: free, by ``os.link`` of the ``complete`` file holding ``mine``; held by a dead process (or by
+    this one), by replacing it; held by a live one, ``RunBusyError``.
+
+    Takeovers go one at a time (``flock`` on the lock file, where the platform has it), each reading the owner
+    again once it holds that: of two runners that found the same dead owner, the second sees the first's lock."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: takeovers are not serialised
+        fcntl = None  # type: ignore[assignment]
+    for _ in range(3):
+        try:
+            os.link(complete, lock)
+            return
+        except FileExistsError:
+            pass
+        try:
+            held = open(lock, "rb")  # noqa: SIM115 (closed by the with below)
+        except FileNotFoundError:  # its owner finished meanwhile: take it as a free one
+            continue
+        with held:
+            if fcntl is not None:
+                fcntl.flock(held, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError, ValueError, KeyError):
+                owner = read_json(lock)
+                if owner["host"] == host and owner["pid"] != pid and _pid_alive(int(owner["pid"])):
+                    raise RunBusyError(f"{run_dir} is being run by pid {owner['pid']}") from None
+                if owner["host"] != host and time.time() - lock.stat().st_mtime < 24 * 3600:
+                    raise RunBusyError(f"{run_dir} is locked by {owner['host']} (delete {lock} if that run is dead)") from None
+            atomic_write_text(lock, mine)  # a stale lock (dead process, or our own): take it over
+            return
+    raise RunBusyError(f"{run_dir}: its lock changed hands three times while this runner tried to take it")
 
 
 def _pid_alive(pid: int) -> bool:

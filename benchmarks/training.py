@@ -98,11 +98,22 @@ class RunRecorder:
         self.paths = {name: csv_path(run_dir, name) for name in self.FILES}
         self.rows: dict[str, list[dict[str, Any]]] = {name: [] for name in self.FILES}
 
-    def load(self, upto_timesteps: int) -> None:
-        """Rows of a previous attempt up to the checkpoint; later rows belong to the lost part of the run."""
+    def load(self, upto_timesteps: int, checkpoint_rows: dict[str, int] | None = None) -> None:
+        """Rows of a previous attempt up to the checkpoint; later rows belong to the lost part of the run.
+
+        ``checkpoint_rows``: the rows each file had when the checkpoint was written (its ``state.json``). Fewer now
+        means the files are older than the checkpoint (a checkout of partial results under a newer local
+        checkpoint): resuming would leave a gap in the curve, so it is refused."""
         for name in self.FILES:
             rows = read_csv_rows(self.paths[name])
             self.rows[name] = [r for r in rows if int(r["timesteps"]) <= upto_timesteps]
+            expected = (checkpoint_rows or {}).get(name)
+            if expected is not None and len(self.rows[name]) < expected:
+                raise ValueError(
+                    f"{self.paths[name]} holds {len(self.rows[name])} rows up to the checkpoint's {upto_timesteps} steps, "
+                    f"the checkpoint recorded {expected}: the files are older than the checkpoint. Restore them, or "
+                    f"delete {self.run_dir / 'checkpoint'} to rerun from the start"
+                )
 
     def write(self) -> None:
         for name in self.FILES:
@@ -364,17 +375,18 @@ def run_one(
     spec = RunSpec.from_dict(spec_dict)
     root = Path(results_root)
     run_dir = root / spec.run_dir
-    if (run_dir / "done.json").exists():
-        return finished_status(spec, root)
-    run_dir.mkdir(parents=True, exist_ok=True)
     if (run_dir / "spec.json").exists():
+        # Before the done check too: a finished run of another experiment is not this one's result.
         stored = read_json(run_dir / "spec.json")
         diff = different_experiment_fields(stored, spec.to_dict())
         if diff:
             raise ValueError(
                 f"{run_dir} holds a different experiment ({', '.join(diff)} differ from its spec.json); move it away to rerun"
             )
-    else:
+    if (run_dir / "done.json").exists():
+        return finished_status(spec, root)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not (run_dir / "spec.json").exists():
         atomic_write_json(run_dir / "spec.json", spec.to_dict())
     if stop_requested(root, deadline):
         return f"{spec.run_dir}: not started (stop requested)"
@@ -386,6 +398,8 @@ def run_one(
                 previous = signal.signal(sig, StopFlag.handler)
                 stack.callback(signal.signal, sig, previous)
         stack.enter_context(run_lock(run_dir))
+        if (run_dir / "done.json").exists():  # another runner finished it while this one started: never retrain it
+            return finished_status(spec, root)
         return _train(spec, run_dir, root, deadline, keep_checkpoint, command or command_line())
 
 
@@ -430,7 +444,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
         random.setstate(rng["python"])
         np.random.set_state(rng["numpy"])
         th.set_rng_state(rng["torch"])
-        recorder.load(upto_timesteps=start_timesteps)
+        recorder.load(upto_timesteps=start_timesteps, checkpoint_rows=state.get("rows"))
         clock = Clock(state["train_wall_s"], state["eval_wall_s"], state["checkpoint_wall_s"])
         attempt["from_timesteps"] = start_timesteps
         replay = getattr(model, "replay_buffer", None)

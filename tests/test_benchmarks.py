@@ -540,18 +540,23 @@ def test_killed_run_resumes_from_its_checkpoint(tmp_path: Path, algo: str) -> No
         assert storage.read_csv_rows(run_dir / "updates.csv.gz")[-1]["n_updates"] == 2 * (done["num_timesteps"] // 256)
 
 
-def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def _run_stopped_at_512_steps(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[grid_spec.RunSpec, Path, Path]:
+    """A tiny PPO run asked to stop at 512 of its 1536 steps: its spec, results root and run folder."""
     grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
     _, (spec,) = grid_spec.load_grid(grid)
     results = tmp_path / "results"
-    run_dir = results / spec.run_dir
     # Calls: run_one's check before training, then one at the start of each 256-step rollout; the
     # 4th call (the third rollout's start, at 512 steps) asks to stop, as a deadline or STOP file would.
     calls = itertools.count(1)
     monkeypatch.setattr(training, "stop_requested", lambda root, deadline: next(calls) >= 4)
     assert training.run_one(spec.to_dict(), str(results)) == f"{spec.run_dir}: stopped at 512 steps (checkpoint written)"
+    return spec, results, results / spec.run_dir
+
+
+def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec, results, run_dir = _run_stopped_at_512_steps(tmp_path, monkeypatch)
     assert storage.run_status(run_dir) == ("partial", 512)
     (first,) = attempts(run_dir)
     # The attempt ends where its checkpoint is, not at the one step learn() takes before it returns.
@@ -580,6 +585,73 @@ def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
     # The same experiment written by another checkout (hyperparams read from another path) is not refused.
     storage.atomic_write_json(run_dir / "spec.json", {**spec.to_dict(), "hyperparams_source": "/elsewhere/ppo.yml:X"})
     assert "stop requested" in training.run_one(spec.to_dict(), str(tmp_path / "results"))
+
+
+def test_a_finished_run_is_never_retrained_and_its_record_is_guarded(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A finished run: another experiment's spec is refused, not reported done; a runner that passed the done check
+    while another finished it does not retrain it once it holds the lock; a decision script refuses its files once
+    they changed after it finished."""
+    from benchmarks import stats
+
+    grid = write_grid(tmp_path, "g", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    _, (spec,) = grid_spec.load_grid(grid)
+    results = tmp_path / "results"
+    run_dir = results / spec.run_dir
+    assert "done, 1536 steps" in training.run_one(spec.to_dict(), str(results))
+    evals = (run_dir / "evals.csv").read_bytes()
+    with pytest.raises(ValueError, match=r"different experiment.*n_timesteps"):
+        training.run_one({**spec.to_dict(), "n_timesteps": 3072}, str(results))
+
+    # The done check passes (no done.json yet), the other runner finishes during the start-up, then the lock is free.
+    done = (run_dir / "done.json").read_bytes()
+    (run_dir / "done.json").unlink()
+    monkeypatch.setattr(training, "limit_threads", lambda: (run_dir / "done.json").write_bytes(done))
+    assert training.run_one(spec.to_dict(), str(results)) == f"{spec.run_dir}: already done"
+    assert (run_dir / "evals.csv").read_bytes() == evals and len(attempts(run_dir)) == 1  # not retrained
+
+    assert stats.seed_scores(results, "g", spec.env_id, "ppo", [0]) is not None
+    (run_dir / "evals.csv").write_bytes(evals.replace(b"\n0,", b"\n0,9", 1))  # a changed file
+    with pytest.raises(ValueError, match="corrupted"):
+        stats.seed_scores(results, "g", spec.env_id, "ppo", [0])
+
+
+def test_a_resume_refuses_files_older_than_its_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Partial runs are committed while their checkpoints stay local: a checkout of older CSVs under a newer
+    # checkpoint would leave a gap in the curve, sealed by done.json.
+    spec, results, run_dir = _run_stopped_at_512_steps(tmp_path, monkeypatch)
+    lines = (run_dir / "evals.csv").read_text().splitlines(keepends=True)
+    assert len(lines) == 3  # the header, 0 and 512
+    (run_dir / "evals.csv").write_text("".join(lines[:2]))
+    monkeypatch.setattr(training, "stop_requested", lambda root, deadline: False)
+    with pytest.raises(ValueError, match=r"evals.csv holds 1 rows.*recorded 2"):
+        training.run_one(spec.to_dict(), str(results))
+
+
+def test_two_runners_taking_over_one_stale_lock_get_it_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Both found the same dead owner; the other took it over while this one waited to take it: this one must see
+    # the other's lock when its turn comes, and leave it.
+    import fcntl
+    import socket
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    storage.atomic_write_json(run_dir / "lock", {"host": socket.gethostname(), "pid": 2**22 + 1, "since": "then"})
+    other = {"host": socket.gethostname(), "pid": os.getppid(), "since": "now"}  # a live process that is not us
+    real_flock = fcntl.flock
+
+    def the_other_took_it_first(file: Any, operation: int) -> None:
+        storage.atomic_write_json(run_dir / "lock", other)
+        real_flock(file, operation)
+
+    monkeypatch.setattr(fcntl, "flock", the_other_took_it_first)
+    with pytest.raises(storage.RunBusyError, match=f"being run by pid {os.getppid()}"), storage.run_lock(run_dir):
+        pytest.fail("a second lock holder was let in")
+    assert json.loads((run_dir / "lock").read_text()) == other  # and not unlinked by the loser
+    monkeypatch.setattr(fcntl, "flock", real_flock)
+    (run_dir / "lock").write_text(json.dumps({"host": socket.gethostname(), "pid": 2**22 + 1, "since": "then"}))
+    with storage.run_lock(run_dir):  # alone, a dead owner's lock is taken over
+        assert json.loads((run_dir / "lock").read_text())["pid"] == os.getpid()
+    assert not any(run_dir.iterdir())
 
 
 def test_a_run_another_live_process_holds_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
