@@ -487,7 +487,8 @@ class NewestRollout:
     ``pos`` rows (all ``buffer_size = n_steps`` of them once it is complete): ``observations``, ``actions`` (sampled,
     before the clip to the action bounds, as PPO stores them), ``rewards``, ``log_probs`` (``log mu``, PPO's
     ``log_probs``) and ``episode_starts``; ``size()``, ``pos``, ``full``, ``buffer_size``, ``n_envs`` and the spaces.
-    Where PPO's differ: under VecNormalize the observations and rewards are the original ones (the replay keeps
+    Where PPO's differ: under VecNormalize the rewards and (where no wrapper above it changes the observation
+    space: ``OffPolicyPPO._original_observations_env``) the observations are the original ones (the replay keeps
     those; PPO's are normalised), and a truncated step's reward is the env's (PPO adds ``gamma * V(terminal_obs)``).
     ``values``, ``returns``, ``advantages`` and ``get()`` do not exist: OffPolicyPPO computes values, V-trace targets
     and advantages at each update, for the data it draws from the whole replay; reading them raises
