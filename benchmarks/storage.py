@@ -171,6 +171,10 @@ def read_json(path: Path) -> Any:
 def swap_in_checkpoint(run_dir: Path) -> None:
     """Replace ``checkpoint/`` by the complete ``checkpoint.tmp/``; at every instant one complete one exists."""
     current, tmp, old = run_dir / "checkpoint", run_dir / "checkpoint.tmp", run_dir / "checkpoint.old"
+    if not current.exists() and (old / "state.json").exists():
+        # A crash between the two renames below left the old one the only complete one (a resume found it there):
+        # it becomes current again, so that it is not deleted before tmp is in place.
+        os.replace(old, current)
     shutil.rmtree(old, ignore_errors=True)
     if current.exists():
         os.replace(current, old)

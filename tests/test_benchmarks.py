@@ -615,6 +615,43 @@ def test_a_finished_run_is_never_retrained_and_its_record_is_guarded(tmp_path: P
         stats.seed_scores(results, "g", spec.env_id, "ppo", [0])
 
 
+def test_a_complete_checkpoint_exists_through_every_crash_of_the_swap(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """swap_in_checkpoint moves checkpoint to checkpoint.old, then checkpoint.tmp to checkpoint. A crash between the
+    two leaves only .old, which a resume uses; the resume's next swap, crashing at the same point, must not delete
+    that last complete checkpoint before the new one is in place."""
+
+    def write_tmp(steps: int) -> None:
+        (tmp_path / "checkpoint.tmp").mkdir()
+        storage.atomic_write_json(tmp_path / "checkpoint.tmp" / "state.json", {"num_timesteps": steps})
+
+    def newest_steps() -> int | None:
+        found = storage.find_checkpoint(tmp_path)
+        return None if found is None else storage.read_json(found / "state.json")["num_timesteps"]
+
+    real_replace = os.replace
+
+    def crash_before_tmp_is_in_place(src: Any, dst: Any) -> None:
+        if Path(src).name == "checkpoint.tmp":
+            raise KeyboardInterrupt("killed")
+        real_replace(src, dst)
+
+    write_tmp(100)
+    storage.swap_in_checkpoint(tmp_path)  # the first checkpoint, in place
+    write_tmp(200)
+    monkeypatch.setattr(storage.os, "replace", crash_before_tmp_is_in_place)
+    with pytest.raises(KeyboardInterrupt):
+        storage.swap_in_checkpoint(tmp_path)
+    assert newest_steps() == 100  # in checkpoint.old: the resume starts there
+    shutil.rmtree(tmp_path / "checkpoint.tmp")
+    write_tmp(300)  # the resumed run's next checkpoint, whose swap crashes the same way
+    with pytest.raises(KeyboardInterrupt):
+        storage.swap_in_checkpoint(tmp_path)
+    assert newest_steps() == 100
+    monkeypatch.setattr(storage.os, "replace", real_replace)
+    storage.swap_in_checkpoint(tmp_path)
+    assert newest_steps() == 300 and sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint"]
+
+
 def test_a_resume_refuses_files_older_than_its_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Partial runs are committed while their checkpoints stay local: a checkout of older CSVs under a newer
     # checkpoint would leave a gap in the curve, sealed by done.json.
