@@ -120,10 +120,16 @@ def _positive_int(entry: Mapping[str, Any], key: str) -> int:
     return int(number)
 
 
-def default_lr_factors() -> tuple[float, float]:
-    """``lr_floor`` and ``lr_ceiling``'s defaults: OffPolicyPPO's own ``lr_bounds`` (rl_games' 1e-6, 1e-2) over SB3
-    PPO's default rate (3e-4), both read from the installed signatures."""
+def offppo_lr_bounds() -> tuple[float, float]:
+    """OffPolicyPPO's default ``lr_bounds`` (rl_games' 1e-6, 1e-2), read from the installed signature."""
     low, high = inspect.signature(OffPolicyPPO.__init__).parameters["lr_bounds"].default
+    return float(low), float(high)
+
+
+def default_lr_factors() -> tuple[float, float]:
+    """``lr_floor`` and ``lr_ceiling``'s defaults: :func:`offppo_lr_bounds` over SB3 PPO's default rate (3e-4), read
+    from the installed signature."""
+    low, high = offppo_lr_bounds()
     rate = float(ppo_defaults()["learning_rate"])
     return low / rate, high / rate
 
@@ -230,5 +236,5 @@ def from_ppo_hyperparams(
     )
     rate = _initial_rate(result["learning_rate"], "learning_rate")
     # Without a rule the bounds are unused; they are still written so the entry pins every choice.
-    result["lr_bounds"] = [lr_floor * rate, lr_ceiling * rate] if lr_adaptation is not None else [1e-6, 1e-2]
+    result["lr_bounds"] = [lr_floor * rate, lr_ceiling * rate] if lr_adaptation is not None else list(offppo_lr_bounds())
     return result
