@@ -175,6 +175,20 @@ class BehaviourReplayBuffer:
         others = np.flatnonzero(ids != rollout_id)
         return int(size - (others[-1] + 1 if others.size else 0))
 
+    def renumber_rollouts(self, newest_id: int) -> None:
+        """Shift every stored rollout id (and :attr:`block_orders`' keys) by one offset, so that the newest row's
+        rollout gets ``newest_id``; a replay with nothing stored is left as it is. The ids' differences, and so
+        the data ages, stay what they were."""
+        if self.size() == 0:
+            return
+        shift = newest_id - int(self.rollout_ids[self._newest_row()])
+        if shift == 0:
+            return
+        self.rollout_ids += shift
+        orders = getattr(self, "block_orders", None)  # a replay pickled before this attribute existed
+        if orders:
+            self.block_orders = {rollout_id + shift: order for rollout_id, order in orders.items()}
+
     def _oldest_row(self) -> int:
         return self.pos if self.full else 0
 

@@ -124,6 +124,17 @@ def _check_int(name: str, value: Any, low: int) -> None:
         raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
 
 
+def _buffer_size_for_envs(data: dict[str, Any], n_envs: int) -> dict[str, int]:
+    """``{"buffer_size": ...}`` for a saved model (``data``) loaded with ``n_envs`` envs: the saved size rescaled to
+    the same steps per env (so the same rollouts, the replay's ``M``), where it was set and ``n_envs`` differs from
+    the saved one; else ``{}``. PPO's ``load`` takes another number of envs; a transition count fixed for the
+    saved one would hold more or fewer rollouts, or less than one."""
+    saved_size, saved_envs = data.get("buffer_size"), data.get("n_envs")
+    if saved_size is None or not saved_envs or saved_envs == n_envs:
+        return {}
+    return {"buffer_size": int(saved_size) // int(saved_envs) * n_envs}
+
+
 #: Arguments that numpy scalars may give (they pass the checks, as PPO takes them), kept as Python numbers: torch's
 #: ``split`` rejects a numpy batch size.
 INT_ARGUMENTS = ("n_steps", "batch_size", "n_epochs", "segment_length", "buffer_size")
@@ -288,7 +299,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
     # Opt-in: a Gaussian MlpPolicy's gradient step (MlpPolicyKernels.losses_and_gradients) through
     # torch.compile. About 1.2 times as fast per step (0.34 against 0.40 ms on an AMD EPYC; docs, algorithm page),
     # after a compile of ~20 s per minibatch shape;
-    # losses and gradients then equal the eager step's to rounding, no longer bit for bit. Not saved.
+    # losses and gradients then equal the eager step's to rounding, no longer bit for bit. Saved with the model
+    # (a loaded model compiles again); the compiled function is not.
     compile_gradient_step: bool = False
     # Whether the warning of _original_observations_env was given (once per model).
     _warned_stale_normalization: bool = False
@@ -395,18 +407,23 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         self._rollout_episode_starts: np.ndarray | None = None
         # Diagnostics of the last update (also logged as train/<key>).
         self.last_update_stats: dict[str, float] = {}
-        self._validate_arguments()
+        self._validate_arguments(loading=False)
 
         if _init_setup_model:
             self._setup_model()
 
     # ------------------------------------------------------------------ validation
-    def _validate_arguments(self) -> None:
-        """Check every argument that needs no env; raise ``ValueError`` naming it and its range."""
+    def _validate_arguments(self, loading: bool = True) -> None:
+        """Check every argument that needs no env; raise ``ValueError`` naming it and its range.
+
+        :param loading: run by ``_setup_model``, which SB3's ``load`` calls after it has set the file's values and
+            its keyword arguments: then a ``learning_rate`` of 0 is taken, which rl-zoo3's ``enjoy.py`` gives (in
+            ``custom_objects``) to a model it loads to run, not to train. A new model needs a rate > 0.
+        """
         _check_int("n_steps", self.n_steps, 1)
         _check_int("batch_size", self.batch_size, 1)
         _check_int("n_epochs", self.n_epochs, 1)
-        _check_float("learning_rate", self.learning_rate, 0.0, np.inf, low_open=True)
+        _check_float("learning_rate", self.learning_rate, 0.0, np.inf, low_open=not loading)
         _check_float("gamma", self.gamma, 0.0, 1.0)
         _check_float("gae_lambda", self.gae_lambda, 0.0, 1.0)
         _check_float("clip_range", self.clip_range, 0.0, np.inf, low_open=True)
@@ -475,22 +492,25 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # larger than one rollout (a PPO entry's batch_size times M, from_ppo_hyperparams), and the first updates,
         # with less stored, take their data in one minibatch, as PPO does when batch_size exceeds its rollout.
         capacity = self.buffer_size if self.buffer_size is not None else self._default_replay_rollouts * rollout
+        self._check_replay_capacity(capacity, "buffer_size")
+
+    def _check_replay_capacity(self, capacity: int, name: str) -> None:
+        """Raise ``ValueError`` unless a replay of ``capacity`` transitions (``name``: ``buffer_size``, or a loaded
+        replay's) holds one rollout and, with ``sampling="all"``, one minibatch."""
+        rollout = self.n_steps * self.n_envs
+        if capacity < rollout:
+            raise ValueError(f"{name} must be >= one rollout, n_steps * n_envs = {rollout} transitions, got {capacity}")
         update_samples = capacity if self.sampling == "all" else rollout
         if self.batch_size > update_samples:
-            what = (
-                "the replay's capacity, buffer_size"
-                if self.sampling == "all"
-                else "the samples of one update, n_steps * n_envs"
-            )
+            one_update = "the samples of one update, n_steps * n_envs"
+            what = f"the replay's capacity, {name}" if self.sampling == "all" else one_update
             raise ValueError(f"batch_size must be <= {what} = {update_samples}, got {self.batch_size}")
-        if self.buffer_size is not None and self.buffer_size < rollout:
-            raise ValueError(
-                f"buffer_size must be >= one rollout, n_steps * n_envs = {rollout} transitions, got {self.buffer_size}"
-            )
 
     # ------------------------------------------------------------------ model
     def _setup_model(self) -> None:
         # SB3 2.9.2 OnPolicyAlgorithm._setup_model, with the replay memory instead of a RolloutBuffer.
+        # Checked again here, not only in __init__: SB3's load sets its keyword arguments after __init__.
+        self._validate_arguments()
         self._validate_env_arguments()
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
@@ -563,7 +583,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
         The file is checked before anything is replaced: a corrupted or foreign file raises
         ``ValueError`` and leaves the current replay untouched. Where the env does not continue
-        the stored stream, the next collection cuts it (see ``mark_stream_break``).
+        the stored stream, the next collection cuts it (see ``mark_stream_break``). A replay smaller
+        than one rollout (or, with ``sampling="all"``, than ``batch_size``) raises ``ValueError``, as
+        ``buffer_size`` does. Its rollouts are renumbered so that its newest is the model's last one
+        (``data_age`` counts from there); a replay saved together with its model keeps its numbers.
 
         :param path: file or stream written by :meth:`save_replay_buffer`
         :param truncate_last_traj: ignored; SB3's ``OffPolicyAlgorithm`` signature (which the RL
@@ -578,6 +601,12 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         if not isinstance(loaded, BehaviourReplayBuffer):
             raise ValueError(f"{path!r} holds a {type(loaded).__name__}, not a BehaviourReplayBuffer saved by OffPolicyPPO")
         self.replay_buffer.check_compatible(loaded)
+        self._check_replay_capacity(loaded.capacity * loaded.n_envs, "the loaded replay's capacity")
+        # Its rollouts count from the model's: a replay saved at another point than the model (a best_model with
+        # the latest replay) or by another model (a warm start) would otherwise give data ages below 0 or that
+        # no rollout of this model had. Renumbered so that its newest is the model's last rollout; a replay saved
+        # with its model (a checkpoint) already is, and keeps its ids.
+        loaded.renumber_rollouts(self._n_rollouts - 1)
         loaded.device = self.device
         self.replay_buffer = loaded
 
@@ -596,7 +625,10 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
 
         A PPO (or SAC, ...) file would otherwise load with this class's default replay settings,
         or fail deep inside with a message about something else; a damaged file raises
-        ``ValueError`` too. Arguments are SB3's ``BaseAlgorithm.load``'s.
+        ``ValueError`` too. Arguments are SB3's ``BaseAlgorithm.load``'s; ``kwargs`` are checked as
+        the constructor checks them. With an ``env`` of another number of envs than the model's
+        (as PPO's ``load`` allows), a saved ``buffer_size`` is rescaled to keep the replay's steps
+        per env, so it holds as many rollouts as before; a ``buffer_size`` in ``kwargs`` is kept.
         """
         start = path.tell() if isinstance(path, io.BufferedIOBase) else None
         try:
@@ -617,6 +649,11 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         # SB3 builds the model with this class's defaults and overrides them with the file's data; a key
         # the file lacks would silently take today's default, not the value the model was trained with.
         legacy = {key: value for key, value in LEGACY_VALUES.items() if key not in (data or {}) and key not in kwargs}
+        assert data is not None  # the check above raised otherwise
+        if env is not None:
+            # Wrapped as SB3's load wraps it (which then leaves it as it is), to know its number of envs.
+            env = cls._wrap_env(env, data["verbose"])
+            kwargs = {**_buffer_size_for_envs(data, env.num_envs), **kwargs}
         return super().load(
             path,
             env=env,

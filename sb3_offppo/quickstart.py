@@ -46,10 +46,21 @@ def plot_learning_curve(monitor_dir: pathlib.Path, title: str, path: pathlib.Pat
     plt.close(fig)
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of ``--timesteps``: an integer >= 1 (with none, no update runs and there is nothing to show)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> pathlib.Path:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="Hopper-v4", help="Gymnasium env id")
-    parser.add_argument("--timesteps", type=int, default=50_000, help="environment steps to train for")
+    parser.add_argument("--timesteps", type=_positive_int, default=50_000, help="environment steps to train for")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--settings",

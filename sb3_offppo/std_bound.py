@@ -15,6 +15,7 @@ host algorithm's training loop: OffPolicyPPO and the benchmarks' matched PPO sha
 import math
 from typing import Any
 
+import numpy as np
 import torch as th
 
 
@@ -26,17 +27,27 @@ class LogStdBoundMixin:
     policy: Any
 
     def _init_log_std_bound(self, log_std_change_limit: float | None) -> None:
-        if log_std_change_limit is not None:
-            value = log_std_change_limit
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"log_std_change_limit must be a finite number > 0 or None, got {value!r}")
         self.log_std_change_limit = log_std_change_limit
+        self._check_log_std_change_limit()
         self._log_std_anchor: th.Tensor | None = None
         self._log_std_hook: Any = None
         self._log_std_hooked_optimizer: Any = None
 
+    def _check_log_std_change_limit(self) -> None:
+        """Raise ``ValueError`` unless the limit is None or a finite number > 0 (numpy's too, kept as a float). Run by
+        ``__init__`` and again at setup: SB3's ``load`` sets its keyword arguments after ``__init__``."""
+        value = self.log_std_change_limit
+        if value is None:
+            return
+        real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+        if not real or not math.isfinite(value) or value <= 0:
+            raise ValueError(f"log_std_change_limit must be a finite number > 0 or None, got {value!r}")
+        self.log_std_change_limit = float(value)
+
     def _check_log_std_bound(self) -> None:
-        """Raise ``ValueError`` if the limit is set but the policy has no ``log_std`` parameter (run at setup)."""
+        """Raise ``ValueError`` if the limit is out of range, or set but the policy has no ``log_std`` parameter (run
+        at setup)."""
+        self._check_log_std_change_limit()
         if self.log_std_change_limit is not None and not isinstance(getattr(self.policy, "log_std", None), th.nn.Parameter):
             raise ValueError(
                 "log_std_change_limit needs a policy with a state-independent log_std parameter (a Gaussian policy on "

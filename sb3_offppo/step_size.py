@@ -34,6 +34,7 @@ import dataclasses
 import math
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.utils import update_learning_rate
 
 STEP_SIZE_MEASURES = ("kl", "tv")
@@ -108,7 +109,9 @@ class AdaptiveStepSize:
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite real number, numpy's scalars included (as PPO takes them); not a bool."""
+    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    return real and math.isfinite(value)
 
 
 class AdaptiveStepSizeMixin:
@@ -136,26 +139,37 @@ class AdaptiveStepSizeMixin:
         lr_bounds: tuple[float, float],
         lr_adaptation_scope: str = "all",
     ) -> None:
-        if lr_adaptation_scope not in STEP_SIZE_SCOPES:
-            raise ValueError(f"lr_adaptation_scope must be one of {STEP_SIZE_SCOPES}, got {lr_adaptation_scope!r}")
-        if lr_adaptation_scope != "all" and lr_adaptation is None:
-            raise ValueError("lr_adaptation_scope='policy' needs lr_adaptation ('kl' or 'tv')")
-        if lr_adaptation is not None:
-            if lr_target is not None and (not _is_number(lr_target) or lr_target <= 0):
-                raise ValueError(f"lr_target must be a finite number > 0 or None, got {lr_target!r}")
-            if not isinstance(lr_bounds, (tuple, list)) or len(lr_bounds) != 2:
-                raise ValueError(f"lr_bounds must be a pair (low, high), got {lr_bounds!r}")
-            # Built here only to validate; _step_size_rule rebuilds it (a frozen dataclass is cheap).
-            AdaptiveStepSize(lr_adaptation, lr_adaptation_factor, float(lr_bounds[0]), float(lr_bounds[1]))
-        elif lr_target is not None or lr_adaptation_factor is not None:
-            raise ValueError("lr_target and lr_adaptation_factor need lr_adaptation ('kl' or 'tv')")
         self.lr_adaptation = lr_adaptation
         self.lr_target = lr_target
         self.lr_adaptation_factor = lr_adaptation_factor
-        self.lr_bounds = tuple(lr_bounds)
+        self.lr_bounds = lr_bounds
         self.lr_adaptation_scope = lr_adaptation_scope
+        self._check_step_size_arguments()
         # Training state, not a hyperparameter: saved with the model and restored by load.
         self.lr_scale = 1.0
+
+    def _check_step_size_arguments(self) -> None:
+        """Raise ``ValueError`` naming the argument that is out of range; keep numpy numbers as Python floats.
+        Run by ``__init__`` and again at setup: SB3's ``load`` sets its keyword arguments after ``__init__``."""
+        if self.lr_adaptation_scope not in STEP_SIZE_SCOPES:
+            raise ValueError(f"lr_adaptation_scope must be one of {STEP_SIZE_SCOPES}, got {self.lr_adaptation_scope!r}")
+        if self.lr_adaptation_scope != "all" and self.lr_adaptation is None:
+            raise ValueError("lr_adaptation_scope='policy' needs lr_adaptation ('kl' or 'tv')")
+        if self.lr_adaptation is not None:
+            if self.lr_target is not None and (not _is_number(self.lr_target) or self.lr_target <= 0):
+                raise ValueError(f"lr_target must be a finite number > 0 or None, got {self.lr_target!r}")
+            if not isinstance(self.lr_bounds, (tuple, list)) or len(self.lr_bounds) != 2:
+                raise ValueError(f"lr_bounds must be a pair (low, high), got {self.lr_bounds!r}")
+            # Built here only to validate; _step_size_rule rebuilds it (a frozen dataclass is cheap).
+            AdaptiveStepSize(self.lr_adaptation, self.lr_adaptation_factor, float(self.lr_bounds[0]), float(self.lr_bounds[1]))
+        elif self.lr_target is not None or self.lr_adaptation_factor is not None:
+            raise ValueError("lr_target and lr_adaptation_factor need lr_adaptation ('kl' or 'tv')")
+        if self.lr_target is not None:
+            self.lr_target = float(self.lr_target)
+        if self.lr_adaptation_factor is not None:
+            self.lr_adaptation_factor = float(self.lr_adaptation_factor)
+        if isinstance(self.lr_bounds, (tuple, list)) and len(self.lr_bounds) == 2:  # unused without lr_adaptation
+            self.lr_bounds = (self.lr_bounds[0], self.lr_bounds[1])
 
     def _step_size_rule(self) -> AdaptiveStepSize | None:
         if self.lr_adaptation is None:
@@ -167,6 +181,7 @@ class AdaptiveStepSizeMixin:
         """After the host's ``_setup_model`` has built the policy (SB3's ``load`` runs it after restoring the saved
         attributes, and before the optimiser's state): bring a saved ``lr_scale`` to the current rule, then group
         the parameters."""
+        self._check_step_size_arguments()
         self._upgrade_lr_scale()
         self._group_step_size_parameters()
 

@@ -391,8 +391,14 @@ def test_numpy_numbers_are_taken_as_ppo_takes_them() -> None:
     # numpy scalars (a grid or an Optuna sampler gives them) train as the same Python numbers do.
     numpy_args = dict(n_steps=np.int64(32), batch_size=np.int32(16), n_epochs=np.int64(2), gamma=np.float32(0.99))
     python_args = dict(n_steps=32, batch_size=16, n_epochs=2, gamma=float(np.float32(0.99)))
+    # The step-size rule's and the log-std bound's numbers too.
+    rule = dict(lr_target=np.float32(0.02), lr_adaptation_factor=np.float32(1.5), log_std_change_limit=np.float32(0.1))
+    numpy_args.update(lr_adaptation="tv", **rule)
+    python_args.update(lr_adaptation="tv", **{name: float(value) for name, value in rule.items()})
     models = [OffPolicyPPO("MlpPolicy", "Pendulum-v1", seed=0, **args).learn(96) for args in (numpy_args, python_args)]
     assert type(models[0].batch_size) is int and type(models[0].gamma) is float
+    assert all(type(getattr(models[0], name)) is float for name in rule)
+    assert models[0].lr_scale != 1.0  # the rule acted
     for a, b in zip(models[0].policy.parameters(), models[1].policy.parameters(), strict=True):
         assert th.equal(a, b)
 
@@ -484,6 +490,99 @@ def test_load_with_other_number_of_envs_builds_a_matching_replay(tmp_path: pathl
     assert model.replay_buffer.n_envs == 2 and model.replay_buffer.size() == 0
     model.learn(64)
     assert model.replay_buffer.size() == 32
+
+
+def test_load_with_other_number_of_envs_keeps_the_replays_rollouts(tmp_path: pathlib.Path) -> None:
+    """A buffer_size set for the saved n_envs is rescaled to the same steps per env, so the replay keeps its M
+    rollouts (PPO's load takes another n_envs); one given to load is kept."""
+    OffPolicyPPO("MlpPolicy", "CartPole-v1", buffer_size=3 * 32, **SMALL).learn(32).save(tmp_path / "one.zip")
+    four = OffPolicyPPO.load(tmp_path / "one.zip", env=make_vec_env("CartPole-v1", n_envs=4))
+    assert four.buffer_size == 3 * 32 * 4 and four._replay_rollouts() == 3  # unscaled: below one rollout, ValueError
+    four.learn(4 * 32)
+    assert four.replay_buffer.size() == 32 and four.replay_buffer.n_envs == 4
+    four.save(tmp_path / "four.zip")
+    one = OffPolicyPPO.load(tmp_path / "four.zip", env=make_vec_env("CartPole-v1", n_envs=1))
+    assert one.buffer_size == 3 * 32 and one._replay_rollouts() == 3  # unscaled: 12 rollouts
+    given = OffPolicyPPO.load(tmp_path / "four.zip", env=make_vec_env("CartPole-v1", n_envs=1), buffer_size=5 * 32)
+    assert given._replay_rollouts() == 5
+    same = OffPolicyPPO.load(tmp_path / "four.zip", env=make_vec_env("CartPole-v1", n_envs=4))
+    assert same.buffer_size == 3 * 32 * 4
+    assert OffPolicyPPO.load(tmp_path / "four.zip").buffer_size == 3 * 32 * 4  # no env: as saved
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"sampling": "stratifed"}, "sampling must be one of"),
+        ({"n_epochs": 0}, "n_epochs must be an integer >= 1"),
+        ({"clip_range": -0.1}, "clip_range must be"),
+        ({"segment_length": 7}, "segment_length must divide n_steps"),
+        ({"batch_size": 0}, "batch_size must be an integer >= 1"),
+        ({"lr_adaptation": "tv", "lr_target": -1.0}, "lr_target must be a finite number > 0"),
+        ({"log_std_change_limit": 0.0}, "log_std_change_limit must be a finite number > 0"),
+    ],
+)
+def test_load_checks_its_keyword_arguments_as_the_constructor_does(
+    tmp_path: pathlib.Path, kwargs: dict[str, Any], match: str
+) -> None:
+    OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL).save(tmp_path / "m.zip")
+    with pytest.raises(ValueError, match=match):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", **{**SMALL, **kwargs})
+    with pytest.raises(ValueError, match=match):
+        OffPolicyPPO.load(tmp_path / "m.zip", env=make_vec_env("Pendulum-v1", n_envs=1), **kwargs)
+
+
+def test_loaded_replay_is_renumbered_to_the_models_rollouts(tmp_path: pathlib.Path) -> None:
+    """A replay from a later point or another model gets ages from the model's own counter: never below 0, and
+    min_rollout_ess indexes them; a replay saved with its model keeps its ids."""
+    source = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=3 * 32, **SMALL).learn(6 * 32)
+    source.save_replay_buffer(tmp_path / "replay.pkl")
+    source.save(tmp_path / "model.zip")
+    assert sorted(set(source.replay_buffer.rollout_ids.tolist())) == [3, 4, 5]
+    for sampling, min_rollout_ess in (("all", None), ("stratified", None), ("all", 0.5)):
+        fresh = OffPolicyPPO(
+            "MlpPolicy", "Pendulum-v1", buffer_size=3 * 32, sampling=sampling, min_rollout_ess=min_rollout_ess, **SMALL
+        )
+        fresh.load_replay_buffer(tmp_path / "replay.pkl")
+        assert sorted(set(fresh.replay_buffer.rollout_ids.tolist())) == [-3, -2, -1]
+        fresh.learn(32)  # before the fix: data age -3 (stratified -2.25), and an IndexError with min_rollout_ess
+        assert fresh.last_update_stats["data_age"] >= 0
+        # Rollouts 0, -1 and -2 stored (ages 0, 1, 2): "all" takes a third of its samples from each; "stratified"
+        # splits each rollout's 4 blocks of 8 steps (32 / 3 rollouts, rounded to a divisor) 2, 1, 1 over the ages.
+        if min_rollout_ess is None:
+            expected_age = {"all": 1.0, "stratified": (0 + 0 + 1 + 2) / 4}[sampling]
+            assert fresh.last_update_stats["data_age"] == pytest.approx(expected_age)
+    with_model = OffPolicyPPO.load(tmp_path / "model.zip", env=make_vec_env("Pendulum-v1", n_envs=1))
+    with_model.load_replay_buffer(tmp_path / "replay.pkl")
+    np.testing.assert_array_equal(with_model.replay_buffer.rollout_ids, source.replay_buffer.rollout_ids)
+
+
+def test_stratified_block_orders_follow_the_renumbered_rollouts() -> None:
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=3 * 32, sampling="stratified", **SMALL).learn(4 * 32)
+    replay = model.replay_buffer
+    orders = {key: value.copy() for key, value in replay.block_orders.items()}
+    assert orders and all(key >= 0 for key in orders)
+    replay.renumber_rollouts(-1)
+    assert set(replay.block_orders) == {key - 4 for key in orders}
+    for key, order in orders.items():
+        np.testing.assert_array_equal(replay.block_orders[key - 4], order)
+
+
+def test_loaded_replay_smaller_than_one_rollout_raises_and_keeps_the_replay(tmp_path: pathlib.Path) -> None:
+    OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=3 * 32, **SMALL).learn(96).save_replay_buffer(tmp_path / "replay.pkl")
+    larger = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **{**SMALL, "n_steps": 128, "batch_size": 32})
+    before = larger.replay_buffer
+    with pytest.raises(ValueError, match=r"the loaded replay's capacity must be >= one rollout.* = 128 transitions, got 96"):
+        larger.load_replay_buffer(tmp_path / "replay.pkl")
+    big_batch = OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=8 * 32, sampling="all", **{**SMALL, "batch_size": 128})
+    with pytest.raises(ValueError, match="batch_size must be <= the replay's capacity, the loaded replay's capacity = 96"):
+        big_batch.load_replay_buffer(tmp_path / "replay.pkl")
+    assert larger.replay_buffer is before
+
+
+def test_small_buffer_size_error_names_buffer_size() -> None:
+    with pytest.raises(ValueError, match=r"buffer_size must be >= one rollout, n_steps \* n_envs = 32 transitions, got 10"):
+        OffPolicyPPO("MlpPolicy", "Pendulum-v1", buffer_size=10, **SMALL)
 
 
 @pytest.mark.parametrize("sampling", ["stratified", "uniform", "newest_plus_uniform", "all"])

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from sb3_offppo import OffPolicyPPO
 from sb3_offppo.quickstart import main
@@ -25,3 +26,13 @@ def test_quickstart_paper_settings(tmp_path: Path) -> None:
     main(["--env", "Pendulum-v1", "--timesteps", "1024", "--settings", "paper", "--out", str(tmp_path)])
     model = OffPolicyPPO.load(tmp_path / "offppo_Pendulum-v1.zip")
     assert (model.n_steps, model.batch_size, model.lr_adaptation) == (1024, 32, None)
+
+
+@pytest.mark.parametrize("timesteps", ["0", "-5", "many"])
+def test_quickstart_refuses_timesteps_below_one(tmp_path: Path, timesteps: str, capsys: pytest.CaptureFixture[str]) -> None:
+    # With no steps no update runs, and the summary it prints has nothing to show: argparse's error, before training.
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--env", "Pendulum-v1", "--timesteps", timesteps, "--out", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert f"--timesteps: must be an integer >= 1, got '{timesteps}'" in capsys.readouterr().err
+    assert not (tmp_path / "offppo_Pendulum-v1.zip").exists()
