@@ -26,6 +26,7 @@ def run_grid_local(
 ) -> list[str]:
     """Run specs ``jobs`` at a time, each in its own process with one torch thread; failures are reported, not fatal."""
     pending, statuses = split_finished(specs, results_root)
+    _print(statuses)
     command = command or command_line()
     if jobs <= 1:
         for spec in pending:
@@ -51,6 +52,12 @@ def run_grid_local(
             pool.shutdown(wait=True, cancel_futures=True)
             statuses.append("interrupted: running jobs checkpointed, pending jobs not started")
     return statuses
+
+
+def _print(statuses: Sequence[str]) -> None:
+    """The lines of the runs not started (already done, or FAILED: corrupted), as a started run's line is printed."""
+    for line in statuses:
+        print(line, flush=True)
 
 
 def _guarded(fn: Callable[..., str], spec: RunSpec, results_root: Path, *args: Any) -> str:
@@ -96,6 +103,7 @@ def run_grid_ray(
     remote_run = ray.remote(num_cpus=1, max_retries=2)(run_one)
     command = command or command_line()
     pending, statuses = split_finished(specs, results_root)
+    _print(statuses)
     refs = {remote_run.remote(s.to_dict(), str(results_root), deadline, keep_checkpoint, command): s for s in pending}
     remaining = list(refs)
     while remaining:

@@ -43,9 +43,10 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.backends import run_grid_local, run_grid_ray
-from benchmarks.grid_spec import DEFAULT_RESULTS, RunSpec, load_grid, parse_seeds
+from benchmarks.grid_spec import DEFAULT_RESULTS, RunSpec, check_filters, load_grid, parse_seeds
 from benchmarks.provenance import command_line
 from benchmarks.storage import run_status, save_grid_copy
+from benchmarks.training import other_experiment
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -64,19 +65,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--list", action="store_true", help="print the runs and their status, train nothing")
     args = parser.parse_args(argv)
     command = command_line(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.stop_after_minutes is not None and not args.stop_after_minutes > 0:
+        stop = args.stop_after_minutes
+        parser.error(f"--stop-after-minutes must be > 0 (to stop runs now: a file <results>/STOP), got {stop}")
 
     specs: list[RunSpec] = []
     grids: list[tuple[dict[str, Any], Path]] = []
-    for grid_path in args.grids:
-        grid, grid_specs = load_grid(
-            grid_path,
-            hyperparams_dir=args.hyperparams_dir,
-            variants=args.variants.split(",") if args.variants else None,
-            envs=args.envs.split(",") if args.envs else None,
-            seeds=parse_seeds(args.seeds) if args.seeds else None,
-        )
-        grids.append((grid, grid_path))
-        specs.extend(grid_specs)
+    try:
+        envs = _names(args.envs)
+        seeds = parse_seeds(args.seeds) if args.seeds else None
+        for grid_path in args.grids:
+            grid, grid_specs = load_grid(
+                grid_path,
+                hyperparams_dir=args.hyperparams_dir,
+                variants=_names(args.variants),
+                envs=envs,
+                seeds=seeds,
+                check_filter_values=False,  # checked below, against all the grids
+            )
+            grids.append((grid, grid_path))
+            specs.extend(grid_specs)
+        check_filters([grid for grid, _ in grids], envs, seeds)
+    except (ValueError, OSError) as error:
+        parser.error(str(error))
     if args.list:
         for spec in specs:
             status, steps = run_status(args.results / spec.run_dir)
@@ -86,6 +99,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if stop_file.exists():
         print(f"removing stale {stop_file}")
         stop_file.unlink()
+    # Before anything is written (the grid's copy included, which the report reads): a folder whose spec.json is
+    # another experiment (an edited grid or hyperparameter file) refuses the whole command, finished runs too.
+    conflicts = [line for spec in specs if (line := other_experiment(spec, args.results))]
+    if conflicts:
+        print("\n".join(conflicts), file=sys.stderr)
+        print(f"{len(conflicts)} run folders hold another experiment: nothing started", file=sys.stderr)
+        return 1
     for grid, grid_path in grids:
         save_grid_copy(grid, grid_path, args.results)
     deadline = time.time() + 60 * args.stop_after_minutes if args.stop_after_minutes is not None else None
@@ -96,6 +116,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     failed = [s for s in statuses if "FAILED" in s]
     print(f"{len(statuses)} runs: {sum('done' in s for s in statuses)} done, {len(failed)} failed")
     return 1 if failed else 0
+
+
+def _names(text: str | None) -> list[str] | None:
+    """A comma-separated option (``--variants``, ``--envs``) as its names, spaces around them dropped."""
+    return [name.strip() for name in text.split(",") if name.strip()] if text else None
 
 
 if __name__ == "__main__":

@@ -85,20 +85,113 @@ def parse_grid_variant(text: str, parameter: str) -> tuple[str, str]:
 
 
 def parse_seeds(value: str | int | Sequence[int]) -> list[int]:
-    """``[0, 1]``, ``3`` or ``"0-4,7"`` -> list of ints."""
+    """``[0, 1]``, ``3`` or ``"0-4,7"`` -> list of ints; ``ValueError`` naming the value if it is none of these
+    (a part that is not a seed >= 0 or a range ``low-high`` with ``low <= high``)."""
+    if isinstance(value, bool):
+        raise ValueError(f"seeds must be seeds >= 0 such as [0, 1], 3 or '0-4,7', got {value!r}")
     if isinstance(value, int):
-        return [value]
+        return [_seed(value, value)]
     if not isinstance(value, str):
-        return [int(v) for v in value]
+        return [_seed(v, value) for v in value]
     seeds: list[int] = []
     for part in value.split(","):
         part = part.strip()
-        if "-" in part:
-            lo, hi = part.split("-")
-            seeds.extend(range(int(lo), int(hi) + 1))
+        low, dash, high = part.partition("-")
+        if dash:
+            lo, hi = _seed(low, value), _seed(high, value)
+            if lo > hi:
+                raise ValueError(f"seeds: the range {part!r} in {value!r} is empty (write low-high with low <= high)")
+            seeds.extend(range(lo, hi + 1))
         elif part:
-            seeds.append(int(part))
+            seeds.append(_seed(part, value))
     return seeds
+
+
+def _seed(text: Any, whole: Any) -> int:
+    try:
+        seed = int(text)
+    except (TypeError, ValueError):
+        seed = -1
+    if seed < 0 or isinstance(text, bool) or (isinstance(text, float) and not text.is_integer()):
+        raise ValueError(f"seeds must be seeds >= 0 such as [0, 1], 3 or '0-4,7', got {whole!r}")
+    return seed
+
+
+#: The keys a grid file may have (:func:`load_grid`'s format), at its top and in a variant.
+GRID_KEYS = frozenset(
+    {
+        "name",
+        "description",
+        "hyperparams_dir",
+        "envs",
+        "seeds",
+        "n_timesteps",
+        "eval_freq",
+        "n_eval_episodes",
+        "checkpoint_freq",
+        "diag_freq",
+        "paper_table",
+        "efficiency_target",
+        "reference",
+        "variants",
+    }
+)
+REQUIRED_GRID_KEYS = ("name", "envs", "seeds", "variants")
+VARIANT_KEYS = frozenset(
+    {
+        "algo",
+        "hyperparams",
+        "hyperparams_dir",
+        "from_ppo_hyperparams",
+        "overrides",
+        "envs",
+        "seeds",
+        "n_timesteps",
+        "eval_freq",
+        "n_eval_episodes",
+        "checkpoint_freq",
+        "diag_freq",
+    }
+)
+
+
+def check_grid_keys(grid: Any, grid_path: Path) -> None:
+    """``ValueError`` naming a key of the grid file that :func:`load_grid` does not know (a typo would otherwise
+    fall back to a default: ``n_timestep`` to the file's budget, ``overides`` to no overrides) or one it needs."""
+    if not isinstance(grid, dict):
+        raise ValueError(f"{grid_path}: a grid file is a mapping with the keys {sorted(GRID_KEYS)}")
+    unknown = sorted(set(grid) - GRID_KEYS)
+    if unknown:
+        raise ValueError(f"{grid_path}: unknown keys {unknown}; a grid file's keys are {sorted(GRID_KEYS)}")
+    missing = [key for key in REQUIRED_GRID_KEYS if key not in grid]
+    if missing:
+        raise ValueError(f"{grid_path}: missing keys {missing}; a grid file needs {list(REQUIRED_GRID_KEYS)}")
+    if not isinstance(grid["variants"], dict) or not grid["variants"]:
+        raise ValueError(f"{grid_path}: variants must be a mapping of at least one variant name to its settings")
+    for variant, vdef in grid["variants"].items():
+        unknown = sorted(set(vdef or {}) - VARIANT_KEYS)
+        if unknown:
+            known = sorted(VARIANT_KEYS)
+            raise ValueError(f"{grid_path}: variant {variant}: unknown keys {unknown}; a variant's keys are {known}")
+
+
+def grid_envs_and_seeds(grid: dict[str, Any]) -> tuple[set[str], set[int]]:
+    """Every env and seed that a grid's runs have (the grid's and its variants' own lists), for checking filters."""
+    variants = [vdef or {} for vdef in grid["variants"].values()]
+    envs = set(grid["envs"]).union(*(vdef.get("envs", ()) for vdef in variants))
+    seeds = set(parse_seeds(grid["seeds"])).union(*(parse_seeds(vdef["seeds"]) for vdef in variants if "seeds" in vdef))
+    return envs, seeds
+
+
+def check_filters(grids: Sequence[dict[str, Any]], envs: Sequence[str] | None, seeds: Sequence[int] | None) -> None:
+    """``ValueError`` naming an env or seed of a filter that none of the grids has: it would select no run."""
+    universe = [grid_envs_and_seeds(grid) for grid in grids]
+    all_envs = set().union(*(e for e, _ in universe))
+    all_seeds = set().union(*(s for _, s in universe))
+    if envs is not None and set(envs) - all_envs:
+        raise ValueError(f"unknown envs {sorted(set(envs) - all_envs)}: the grids have {sorted(all_envs)}")
+    if seeds is not None and set(seeds) - all_seeds:
+        raise ValueError(f"unknown seeds {sorted(set(seeds) - all_seeds)}: the grids have {sorted(all_seeds)}")
 
 
 #: ``hyperparams_dir: rl_zoo3`` names the installed rl-zoo3's own hyperparameter files (its tuned ``ppo.yml`` ...).
@@ -133,8 +226,13 @@ def load_grid(
     variants: Iterable[str] | None = None,
     envs: Iterable[str] | None = None,
     seeds: Iterable[int] | None = None,
+    check_filter_values: bool = True,
 ) -> tuple[dict[str, Any], list[RunSpec]]:
     """Read a grid file and expand it to run specs.
+
+    ``ValueError`` names what is wrong: a key the format below does not have, a missing one, a setting out of
+    range, a variant, env or seed of the filters that the grid does not have (``check_filter_values=False``
+    leaves the envs and seeds to the caller, which checks them against several grids: :func:`check_filters`).
 
     Grid file (YAML)::
 
@@ -167,6 +265,9 @@ def load_grid(
     """
     with open(grid_path, encoding="utf-8") as f:
         grid = yaml.safe_load(f)
+    check_grid_keys(grid, grid_path)
+    if check_filter_values:
+        check_filters([grid], list(envs) if envs is not None else None, list(seeds) if seeds is not None else None)
     name = str(grid["name"])
     grid_hp_dir = grid.get("hyperparams_dir", "hyperparams")
     wanted_variants = set(variants) if variants is not None else None
@@ -209,9 +310,15 @@ def load_grid(
             if n_timesteps is None:
                 raise ValueError(f"variant {variant} on {env_id}: no n_timesteps in grid, variant or hyperparameters")
             hyperparams.pop("n_timesteps", None)
+            if not float(n_timesteps) >= 1:
+                raise ValueError(f"variant {variant} on {env_id}: n_timesteps must be >= 1, got {n_timesteps!r}")
 
-            def setting(key: str, default: int, vdef: dict[str, Any] = vdef) -> int:
-                return int(vdef.get(key, grid.get(key, default)))
+            def setting(key: str, default: int, vdef: dict[str, Any] = vdef, variant: str = variant, low: int = 1) -> int:
+                value = vdef.get(key, grid.get(key, default))
+                integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+                if isinstance(value, bool) or not integral or value < low:
+                    raise ValueError(f"variant {variant}: {key} must be an integer >= {low}, got {value!r}")
+                return int(value)
 
             for seed in parse_seeds(vdef.get("seeds", grid["seeds"])):
                 if wanted_seeds is not None and seed not in wanted_seeds:
@@ -229,7 +336,7 @@ def load_grid(
                         eval_freq=setting("eval_freq", 10_000),
                         n_eval_episodes=setting("n_eval_episodes", 5),
                         checkpoint_freq=setting("checkpoint_freq", 50_000),
-                        diag_freq=setting("diag_freq", 0 if algo in ON_POLICY else 1000),
+                        diag_freq=setting("diag_freq", 0 if algo in ON_POLICY else 1000, low=0),
                     )
                 )
     return grid, specs

@@ -34,7 +34,8 @@ class Run:
 def cut_to_budget(run: Run, budget: float | None) -> Run:
     """The run as if it had stopped at ``budget`` steps (a reference beside a grid with a shorter budget): its
     evaluations up to the first one at or past the budget (within half an evaluation interval), its episodes and
-    updates up to there. A run within the budget is returned as it is."""
+    updates up to there, and a ``done`` whose steps, training clock and steps/s are those of its last evaluation
+    kept (a divergence past it is left out). A run within the budget is returned as it is."""
     if budget is None or float(run.spec["n_timesteps"]) <= float(budget):
         return run
     limit = float(budget) + float(run.spec.get("eval_freq", 0)) / 2
@@ -42,7 +43,16 @@ def cut_to_budget(run: Run, budget: float | None) -> Run:
         name: frame[frame["timesteps"] <= limit] if "timesteps" in frame else frame
         for name, frame in (("evals", run.evals), ("episodes", run.episodes), ("updates", run.updates))
     }
-    return dataclasses.replace(run, spec={**run.spec, "n_timesteps": int(float(budget))}, **cut)
+    done = run.done
+    if done and len(cut["evals"]) and "wall_s" in cut["evals"]:
+        last = cut["evals"].iloc[-1]
+        steps, wall = int(last["timesteps"]), float(last["wall_s"])
+        done = {**done, "num_timesteps": steps, "train_wall_s": wall, "steps_per_s": steps / max(wall, 1e-9)}
+        if done.get("diverged") and int(done["diverged"]["at_timesteps"]) > limit:
+            done.pop("diverged")
+    timesteps = int(done["num_timesteps"]) if done else run.timesteps
+    spec = {**run.spec, "n_timesteps": int(float(budget))}
+    return dataclasses.replace(run, spec=spec, done=done, timesteps=timesteps, **cut)
 
 
 def diverged_at(run: Run) -> int | None:

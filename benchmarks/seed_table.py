@@ -10,7 +10,9 @@ but for one at the edge, a last-digit difference on about a third of the zoo run
 this one, so it stays.) Seeds not finished are listed with the
 steps they reached. The numbers inform the notes; the decision is each grid's ``decide.py``.
 
-    python -m benchmarks.seed_table [--results benchmarks/results] [--seeds 0 1 2] [--envs ...] GRID/VARIANT ...
+    python -m benchmarks.seed_table GRID/VARIANT ... [--results benchmarks/results] [--seeds 0 1 2] [--envs ...]
+
+(the variants first: ``--seeds`` and ``--envs`` take every value after them)
 """
 
 from __future__ import annotations

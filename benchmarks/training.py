@@ -361,6 +361,18 @@ def different_experiment_fields(stored: dict[str, Any], spec: dict[str, Any]) ->
     return sorted(fields)
 
 
+def other_experiment(spec: RunSpec, results_root: Path) -> str | None:
+    """Why the run's folder is not this spec's (its ``spec.json`` is another experiment), or None where it has none
+    or the same one."""
+    run_dir = Path(results_root) / spec.run_dir
+    if not (run_dir / "spec.json").exists():
+        return None
+    diff = different_experiment_fields(read_json(run_dir / "spec.json"), spec.to_dict())
+    if not diff:
+        return None
+    return f"{run_dir} holds a different experiment ({', '.join(diff)} differ from its spec.json); move it away to rerun"
+
+
 def run_one(
     spec_dict: dict[str, Any],
     results_root: str,
@@ -375,21 +387,18 @@ def run_one(
     spec = RunSpec.from_dict(spec_dict)
     root = Path(results_root)
     run_dir = root / spec.run_dir
-    if (run_dir / "spec.json").exists():
-        # Before the done check too: a finished run of another experiment is not this one's result.
-        stored = read_json(run_dir / "spec.json")
-        diff = different_experiment_fields(stored, spec.to_dict())
-        if diff:
-            raise ValueError(
-                f"{run_dir} holds a different experiment ({', '.join(diff)} differ from its spec.json); move it away to rerun"
-            )
+    # Before the done check too: a finished run of another experiment is not this one's result. (The command line
+    # checks every run before it starts any; this holds for a folder written since, and for a caller of run_one.)
+    conflict = other_experiment(spec, root)
+    if conflict:
+        raise ValueError(conflict)
     if (run_dir / "done.json").exists():
         return finished_status(spec, root)
+    if stop_requested(root, deadline):  # before the folder: a run never started leaves none (the report's "running")
+        return f"{spec.run_dir}: not started (stop requested)"
     run_dir.mkdir(parents=True, exist_ok=True)
     if not (run_dir / "spec.json").exists():
         atomic_write_json(run_dir / "spec.json", spec.to_dict())
-    if stop_requested(root, deadline):
-        return f"{spec.run_dir}: not started (stop requested)"
 
     limit_threads()
     with contextlib.ExitStack() as stack:

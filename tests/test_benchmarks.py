@@ -1227,3 +1227,132 @@ def test_a_grids_notes_stay_inside_its_section_of_the_report() -> None:
     )
     assert report.nest_headings("# One\n###### Deep", under=3) == "#### One\n###### Deep"  # at most level 6
     assert report.nest_headings("no headings", under=3) == "no headings"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# What the runner refuses, and what it says
+
+
+def test_an_edited_grid_is_refused_before_anything_starts_finished_runs_too(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "results"
+    ppo = {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}
+    grid = write_grid(tmp_path, "edit", ppo, n_timesteps=512, seeds=[0])
+    assert cli.main([str(grid), "--results", str(results)]) == 0
+    copy_before = (results / "edit" / "grid.yml").read_text()
+    edited = {"ppo": {**ppo["ppo"], "overrides": {**TINY_PPO, "n_epochs": 3}}}
+    grid = write_grid(tmp_path, "edit", edited, n_timesteps=512, seeds=[0, 1])
+    capsys.readouterr()
+    # Before the fix: "2 runs: 2 done, 0 failed", seed 0 (n_epochs 2) and seed 1 (n_epochs 3) in one variant.
+    assert cli.main([str(grid), "--results", str(results)]) == 1
+    err = capsys.readouterr().err
+    assert "edit/CartPole-v1/ppo/seed_0 holds a different experiment (hyperparams.n_epochs differ" in err
+    assert "1 run folders hold another experiment: nothing started" in err
+    assert not (results / "edit" / "CartPole-v1" / "ppo" / "seed_1").exists()
+    assert (results / "edit" / "grid.yml").read_text() == copy_before  # the report's copy of the grid is the runs'
+
+
+def test_the_runner_prints_the_runs_it_does_not_start(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    results = tmp_path / "results"
+    ppo = {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}
+    grid = write_grid(tmp_path, "again", ppo, n_timesteps=512, seeds=[0])
+    assert cli.main([str(grid), "--results", str(results)]) == 0
+    capsys.readouterr()
+    assert cli.main([str(grid), "--results", str(results)]) == 0
+    assert "again/CartPole-v1/ppo/seed_0: already done" in capsys.readouterr().out
+    with open(results / "again/CartPole-v1/ppo/seed_0/evals.csv", "a", encoding="utf-8") as f:
+        f.write("9999,1.0,1.0,1,1.0\n")
+    assert cli.main([str(grid), "--results", str(results)]) == 1
+    out = capsys.readouterr().out
+    assert "again/CartPole-v1/ppo/seed_0: FAILED: corrupted: evals.csv changed after the run finished" in out
+    assert "1 runs: 0 done, 1 failed" in out
+
+
+@pytest.mark.parametrize(
+    ("grid_settings", "options", "message"),
+    [
+        ({}, ["--envs", "CartPol-v1"], "unknown envs ['CartPol-v1']: the grids have ['CartPole-v1']"),
+        ({}, ["--seeds", "7"], "unknown seeds [7]: the grids have [0, 1]"),
+        ({}, ["--seeds", "3-1"], "the range '3-1' in '3-1' is empty"),
+        ({}, ["--seeds", "0-x"], "seeds must be seeds >= 0 such as [0, 1], 3 or '0-4,7', got '0-x'"),
+        ({}, ["--seeds", "-1"], "seeds must be seeds >= 0"),
+        ({}, ["--variants", "ppx"], "unknown variants ['ppx']"),
+        ({}, ["--stop-after-minutes", "-5"], "--stop-after-minutes must be > 0"),
+        ({}, ["--jobs", "0"], "--jobs must be >= 1, got 0"),
+        ({"n_timestep": 1500}, [], "unknown keys ['n_timestep']; a grid file's keys are"),
+        ({"seeds": None}, [], "missing keys ['seeds']"),
+        ({"eval_freq": 0}, [], "variant ppo: eval_freq must be an integer >= 1, got 0"),
+        ({"checkpoint_freq": 2.5}, [], "variant ppo: checkpoint_freq must be an integer >= 1, got 2.5"),
+        ({"n_timesteps": -100}, [], "variant ppo on CartPole-v1: n_timesteps must be >= 1, got -100"),
+        ({"variant": {"overides": {"n_epochs": 3}}}, [], "variant ppo: unknown keys ['overides']"),
+    ],
+)
+def test_a_typo_in_the_grid_or_the_options_is_an_error_naming_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grid_settings: dict[str, Any], options: list[str], message: str
+) -> None:
+    """Each of these ran nothing, or the wrong thing, without a word before: a filter that selects no run, a key
+    that falls back to a default, a frequency that divided by zero at run time."""
+    settings = dict(grid_settings)
+    variant = {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO, **settings.pop("variant", {})}
+    grid = write_grid(tmp_path, "typo", {"ppo": variant}, **settings)
+    if "seeds" in settings and settings["seeds"] is None:
+        data = yaml.safe_load(grid.read_text())
+        del data["seeds"]
+        grid.write_text(yaml.safe_dump(data))
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main([str(grid), "--results", str(tmp_path / "results"), *options])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "results" / "typo").exists()
+
+
+def test_filters_take_spaces_and_a_value_any_of_several_grids_has(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ppo = {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}
+    first = write_grid(tmp_path, "first", ppo)
+    second = write_grid(tmp_path, "second", ppo, envs=["Pendulum-v1"], seeds=[5])
+    options = ["--results", str(tmp_path / "results"), "--list"]
+    assert cli.main([str(first), str(second), *options, "--envs", "CartPole-v1, Pendulum-v1", "--seeds", "1,5"]) == 0
+    listed = capsys.readouterr().out
+    assert "first/CartPole-v1/ppo/seed_1" in listed and "second/Pendulum-v1/ppo/seed_5" in listed
+    assert "seed_0" not in listed
+
+
+def test_a_reference_cut_to_a_shorter_budget_has_the_steps_and_clock_of_its_cut(tmp_path: Path) -> None:
+    root = tmp_path / "results"
+    step = 100_000
+    grids = {
+        "long": {"name": "long", "envs": ["Hopper-v4"], "seeds": [0], "n_timesteps": 400_000, "variants": {"ppo": {}}},
+        "short": {
+            "name": "short",
+            "n_timesteps": 100_000,
+            "envs": ["Hopper-v4"],
+            "seeds": [0],
+            "variants": {"offppo": {"algo": "offppo"}},
+            "reference": {"long": ["ppo"]},
+        },
+    }
+    for name, grid in grids.items():
+        (root / name).mkdir(parents=True)
+        (root / name / "grid.yml").write_text(yaml.safe_dump(grid))
+    # fake_run: evaluations every 100k steps, 60 s of training clock apart; done.json: 500 steps/s over the run.
+    fake_run(root, "long", "Hopper-v4", "ppo", 0, [0.0, 1000.0, 2000.0, 3000.0, 4000.0], step, done=True)  # 400k
+    fake_run(root, "short", "Hopper-v4", "offppo", 0, [0.0, 1500.0], step, done=True)  # 100k
+    out = tmp_path / "REPORT.md"
+    assert report.main(["--results", str(root), "--out", str(out), "--reps", "50"]) == 0
+    section = out.read_text().split("## Grid `short`")[1]
+    # Cut to 100k: 100k steps in 60 s of its clock (1667 steps/s, 1 min), not the whole run's 500 steps/s, 13 min.
+    wall = next(line for line in section.splitlines() if line.startswith("| long/ppo |") and "steps/s" in line)
+    assert "1667 steps/s, 1 min" in wall, wall
+    assert "| Hopper-v4 | long/ppo | 0 | 100000 |" in section
+    whole = out.read_text().split("## Grid `long`")[1].split("## Grid")[0]
+    assert "| Hopper-v4 | ppo | 0 | 400000 |" in whole and "500 steps/s, 13 min" in whole
+
+
+def test_a_run_stopped_before_it_starts_leaves_no_folder(tmp_path: Path) -> None:
+    # Before, it left a folder with spec.json alone, which the report listed as "running" at 0 steps.
+    grid = write_grid(tmp_path, "late", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    _, (spec,) = grid_spec.load_grid(grid)
+    results = tmp_path / "results"
+    assert training.run_one(spec.to_dict(), str(results), deadline=0.0).endswith("not started (stop requested)")
+    assert not (results / spec.run_dir).exists()
