@@ -117,42 +117,14 @@ def _seed(text: Any, whole: Any) -> int:
     return seed
 
 
-#: The keys a grid file may have (:func:`load_grid`'s format), at its top and in a variant.
-GRID_KEYS = frozenset(
-    {
-        "name",
-        "description",
-        "hyperparams_dir",
-        "envs",
-        "seeds",
-        "n_timesteps",
-        "eval_freq",
-        "n_eval_episodes",
-        "checkpoint_freq",
-        "diag_freq",
-        "paper_table",
-        "efficiency_target",
-        "reference",
-        "variants",
-    }
+#: The keys a grid file may have (:func:`load_grid`'s format), at its top and in a variant: the settings of its runs
+#: both take (a variant's own win), and each one's own.
+RUN_SETTING_KEYS = frozenset(
+    {"hyperparams_dir", "envs", "seeds", "n_timesteps", "eval_freq", "n_eval_episodes", "checkpoint_freq", "diag_freq"}
 )
+GRID_KEYS = RUN_SETTING_KEYS | {"name", "description", "paper_table", "efficiency_target", "reference", "variants"}
 REQUIRED_GRID_KEYS = ("name", "envs", "seeds", "variants")
-VARIANT_KEYS = frozenset(
-    {
-        "algo",
-        "hyperparams",
-        "hyperparams_dir",
-        "from_ppo_hyperparams",
-        "overrides",
-        "envs",
-        "seeds",
-        "n_timesteps",
-        "eval_freq",
-        "n_eval_episodes",
-        "checkpoint_freq",
-        "diag_freq",
-    }
-)
+VARIANT_KEYS = RUN_SETTING_KEYS | {"algo", "hyperparams", "from_ppo_hyperparams", "overrides"}
 
 
 def check_grid_keys(grid: Any, grid_path: Path) -> None:
