@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
+import signal
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,23 +37,59 @@ def run_grid_local(
         return statuses
     limit_threads()  # inherited by the spawned workers' environment
     context = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool, _forward_sigterm(pool):
         futures = {
             pool.submit(run_one, s.to_dict(), str(results_root), deadline, keep_checkpoint, command): s for s in pending
         }
+        reported: set[cf.Future[str]] = set()
         try:
             for future in cf.as_completed(futures):
                 spec = futures[future]
+                reported.add(future)
                 try:
                     statuses.append(future.result())
                 except Exception as exc:
                     statuses.append(_failure(spec, results_root, exc))
                 print(statuses[-1], flush=True)
         except KeyboardInterrupt:
-            # The workers got the same SIGINT and are writing checkpoints; start nothing new.
+            # The workers got the same SIGINT (a terminal's goes to the process group; a SIGTERM to this process
+            # alone is forwarded to them, _forward_sigterm) and are writing checkpoints; start nothing new.
             pool.shutdown(wait=True, cancel_futures=True)
+            for future, spec in futures.items():  # the runs that were going: their "stopped at" lines
+                if future.done() and not future.cancelled() and future not in reported:
+                    try:
+                        statuses.append(future.result())
+                    except Exception as exc:
+                        statuses.append(_failure(spec, results_root, exc))
+                    print(statuses[-1], flush=True)
             statuses.append("interrupted: running jobs checkpointed, pending jobs not started")
+            print(statuses[-1], flush=True)
     return statuses
+
+
+@contextlib.contextmanager
+def _forward_sigterm(pool: cf.ProcessPoolExecutor) -> Iterator[None]:
+    """While the pool runs: a SIGTERM to this process (``kill PID``, a scheduler stopping a job's main process) is
+    sent on to the pool's workers, each of which checkpoints its run at the next update boundary and exits
+    (``run_one``'s handler), and here it stops the loop as Ctrl-C does. Without it this process died at once and
+    its workers trained on, unstoppable but by a signal of their own."""
+
+    def forward(signum: int, frame: Any) -> None:
+        processes = getattr(pool, "_processes", None) or {}  # the executor's workers, by pid
+        for process in list(processes.values()):
+            with contextlib.suppress(OSError):
+                os.kill(process.pid, signum)
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, forward)
+    except ValueError:  # not the main thread (a caller's own thread): no handler to set
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _print(statuses: Sequence[str]) -> None:

@@ -1356,3 +1356,41 @@ def test_a_run_stopped_before_it_starts_leaves_no_folder(tmp_path: Path) -> None
     results = tmp_path / "results"
     assert training.run_one(spec.to_dict(), str(results), deadline=0.0).endswith("not started (stop requested)")
     assert not (results / spec.run_dir).exists()
+
+
+def test_sigterm_to_the_runner_alone_checkpoints_its_pools_runs(tmp_path: Path) -> None:
+    """``kill PID`` of a ``--jobs 2`` runner (a scheduler stopping a job's main process) stops its workers at a
+    checkpoint, as documented; before, the runner died at once and its workers trained on."""
+    import contextlib
+    import signal
+    import time
+
+    grid = write_grid(
+        tmp_path, "term", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, n_timesteps=1_000_000
+    )
+    results = tmp_path / "results"
+    runner = subprocess.Popen(
+        [sys.executable, "-m", "benchmarks.runner", str(grid), "--results", str(results), "--jobs", "2"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,  # its own process group: the signal below reaches the runner alone
+    )
+    run_dirs = [results / "term" / "CartPole-v1" / "ppo" / f"seed_{seed}" for seed in (0, 1)]
+    try:
+        deadline = time.time() + 120
+        while not all((d / "meta.json").exists() for d in run_dirs) and time.time() < deadline:
+            time.sleep(0.5)
+        assert all((d / "meta.json").exists() for d in run_dirs), "the runs did not start"
+        time.sleep(2.0)
+        runner.send_signal(signal.SIGTERM)
+        output, _ = runner.communicate(timeout=120)
+    finally:  # whatever happened, nothing of the runner's group trains on (its workers included)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(runner.pid, signal.SIGKILL)
+        runner.wait()
+    assert "interrupted: running jobs checkpointed, pending jobs not started" in output, output[-3000:]
+    for run_dir in run_dirs:
+        assert f"term/CartPole-v1/ppo/{run_dir.name}: stopped at" in output, output[-3000:]
+        assert (run_dir / "checkpoint" / "state.json").exists() and not (run_dir / "done.json").exists()
