@@ -88,7 +88,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--envs", nargs="+", default=list(TASKS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     args = parser.parse_args(argv)
-    print("\n".join(table(args.results, [parse_grid_variant(r, "rows") for r in args.rows], args.envs, args.seeds)))
+    rows = [parse_grid_variant(r, "rows") for r in args.rows]
+    # A misspelt GRID/VARIANT would otherwise give a table without its rows and no word why.
+    missing = [f"{g}/{v}" for g, v in rows if not any((args.results / g / e / v).is_dir() for e in args.envs)]
+    if missing:
+        parser.error(f"no runs of {', '.join(missing)} on {', '.join(args.envs)} under {args.results}")
+    print("\n".join(table(args.results, rows, args.envs, args.seeds)))
 
 
 if __name__ == "__main__":

@@ -59,3 +59,7 @@ def test_command_prints_the_table_and_rejects_a_bad_row(tmp_path: Path, capsys: 
     assert "| Swimmer-v4 | cand | 0 | 20 | 20 | 30 | no |" in out
     with pytest.raises(ValueError, match="rows"):
         seed_table.main(["--results", str(tmp_path), "cand"])
+    # A misspelt GRID/VARIANT is an error naming it, not a table without its rows.
+    with pytest.raises(SystemExit):
+        seed_table.main(["zoo_screen5/cnad", "--results", str(tmp_path), "--envs", "Swimmer-v4"])
+    assert "no runs of zoo_screen5/cnad on Swimmer-v4 under" in capsys.readouterr().err
