@@ -493,6 +493,8 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
             vec_normalize.save(str(run_dir / "final_vecnormalize.pkl"))
     totals = clock.totals()
     evals = recorder.rows["evals"]
+    # An earlier attempt's failure (backends._failure) is past once the run has finished; left, it reads as this run's.
+    (run_dir / "error.txt").unlink(missing_ok=True)
     done = {
         "num_timesteps": int(model.num_timesteps),
         **totals,

@@ -1394,3 +1394,14 @@ def test_sigterm_to_the_runner_alone_checkpoints_its_pools_runs(tmp_path: Path) 
     for run_dir in run_dirs:
         assert f"term/CartPole-v1/ppo/{run_dir.name}: stopped at" in output, output[-3000:]
         assert (run_dir / "checkpoint" / "state.json").exists() and not (run_dir / "done.json").exists()
+
+
+def test_a_finished_run_keeps_no_error_of_an_earlier_attempt(tmp_path: Path) -> None:
+    grid = write_grid(tmp_path, "err", {"ppo": {"algo": "ppo", "hyperparams": None, "overrides": TINY_PPO}}, seeds=[0])
+    _, (spec,) = grid_spec.load_grid(grid)
+    run_dir = tmp_path / "results" / spec.run_dir
+    run_dir.mkdir(parents=True)
+    (run_dir / "error.txt").write_text("2026-12-23T00:00:00+00:00\nTraceback: an earlier attempt failed\n")
+    assert "done" in training.run_one(spec.to_dict(), str(tmp_path / "results"))
+    assert not (run_dir / "error.txt").exists()
+    assert storage.run_status(run_dir)[0] == "done"
