@@ -135,6 +135,27 @@ def _buffer_size_for_envs(data: dict[str, Any], n_envs: int) -> dict[str, int]:
     return {"buffer_size": int(saved_size) // int(saved_envs) * n_envs}
 
 
+class CallbackLocals(dict):
+    """``learn()``'s locals as callbacks read them (``self.locals``, which ``update_locals`` fills with the collection
+    loop's at each step). A key that PPO's ``collect_rollouts`` has and this one does not raises a ``KeyError`` that
+    says why and what to use: a callback written for PPO learns where it stands."""
+
+    NOT_COLLECTED = {
+        "values": "OffPolicyPPO computes no value at collection (values and targets are computed at each update, over "
+        "the replay); V of an observation: self.model.policy.predict_values(obs_as_tensor(obs, self.model.device))",
+        "terminal_value": "OffPolicyPPO folds no gamma * V(terminal_obs) into the rewards: it stores a truncated "
+        "step's terminal observation and bootstraps from it at the update",
+        "obs_tensor": "the fast route for an MlpPolicy builds none; the observations acted on are the model's "
+        "_last_obs before the step (self.locals['new_obs'] after it)",
+        "done": "PPO's loop variable over the envs; the step's flags are self.locals['dones']",
+    }
+
+    def __missing__(self, key: Any) -> Any:
+        if key in self.NOT_COLLECTED:
+            raise KeyError(f"{key!r} is not in OffPolicyPPO's locals: {self.NOT_COLLECTED[key]}")
+        raise KeyError(key)
+
+
 #: Arguments that numpy scalars may give (they pass the checks, as PPO takes them), kept as Python numbers: torch's
 #: ``split`` rejects a numpy batch size.
 INT_ARGUMENTS = ("n_steps", "batch_size", "n_epochs", "segment_length", "buffer_size")
@@ -1331,8 +1352,8 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfOffPolicyPPO:
-        # SB3 2.9.2 OnPolicyAlgorithm.learn; the only difference is that the replay memory is
-        # passed to collect_rollouts (there is no RolloutBuffer: rollout_buffer is a view of the replay).
+        # SB3 2.9.2 OnPolicyAlgorithm.learn; what differs: the replay memory is passed to collect_rollouts (there is
+        # no RolloutBuffer: rollout_buffer is a view of the replay), and the callbacks' locals are a CallbackLocals.
         iteration = 0
 
         total_timesteps, callback = self._setup_learn(
@@ -1343,7 +1364,7 @@ class OffPolicyPPO(AdaptiveStepSizeMixin, LogStdBoundMixin, OnPolicyAlgorithm):
             progress_bar,
         )
 
-        callback.on_training_start(locals(), globals())
+        callback.on_training_start(CallbackLocals(locals()), globals())
 
         assert self.env is not None
 

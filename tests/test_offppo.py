@@ -12,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import (
     BaseCallback,
+    CallbackList,
     CheckpointCallback,
     EvalCallback,
     StopTrainingOnMaxEpisodes,
@@ -30,6 +31,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from sb3_offppo import OffPolicyPPO, TrainingDivergedError
+from sb3_offppo.offppo import CallbackLocals
 
 SMALL = dict(n_steps=32, batch_size=16, n_epochs=2, seed=0)
 DATA = pathlib.Path(__file__).resolve().parent / "data"
@@ -1003,3 +1005,18 @@ def test_rollout_buffer_of_a_longer_replay_is_its_newest_rollout_and_says_what_i
             getattr(model.rollout_buffer, name)
     with pytest.raises(AttributeError, match="replay_buffer"):
         model.rollout_buffer.reset()
+
+
+@pytest.mark.parametrize("key", ["values", "terminal_value", "obs_tensor", "done"])
+def test_a_callback_reading_a_ppo_local_that_offppo_lacks_learns_what_to_use(key: str) -> None:
+    class ReadsPPOLocals(BaseCallback):
+        def _on_step(self) -> bool:
+            assert self.locals["rewards"].shape == (1,) and "infos" in self.locals  # what both have
+            self.locals[key]
+            return True
+
+    model = OffPolicyPPO("MlpPolicy", "Pendulum-v1", **SMALL)
+    with pytest.raises(KeyError, match=rf"'{key}' is not in OffPolicyPPO's locals: "):
+        model.learn(32, callback=CallbackList([ReadsPPOLocals()]))  # through a CallbackList: the same dict
+    with pytest.raises(KeyError, match=r"^'no_such_key'$"):  # any other key: the plain KeyError
+        CallbackLocals()["no_such_key"]
