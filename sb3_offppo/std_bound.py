@@ -12,11 +12,11 @@ The projection runs as an optimiser step hook (``Optimizer.register_step_post_ho
 host algorithm's training loop: OffPolicyPPO and the benchmarks' matched PPO share this mixin.
 """
 
-import math
 from typing import Any
 
-import numpy as np
 import torch as th
+
+from sb3_offppo.step_size import _is_number
 
 
 class LogStdBoundMixin:
@@ -39,8 +39,7 @@ class LogStdBoundMixin:
         value = self.log_std_change_limit
         if value is None:
             return
-        real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-        if not real or not math.isfinite(value) or value <= 0:
+        if not _is_number(value) or value <= 0:
             raise ValueError(f"log_std_change_limit must be a finite number > 0 or None, got {value!r}")
         self.log_std_change_limit = float(value)
 
