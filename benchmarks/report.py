@@ -642,6 +642,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--threshold-source", choices=("eval", "train"), default="eval")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
     args = parser.parse_args(argv)
+    if not args.results.is_dir():
+        # A mistyped --results would otherwise write a report of nothing (and create the folder to hold it).
+        parser.error(f"--results {args.results} is not a folder; give the results root the runner wrote to")
     out = args.out or args.results / "REPORT.md"
     command = shlex.join(["python", "-m", "benchmarks.report", *(sys.argv[1:] if argv is None else argv)])
     builder = ReportBuilder(args.results, out, args.threshold_source, args.reps, command)

@@ -1150,9 +1150,19 @@ def test_report_shows_referenced_baselines_beside_a_grid(tmp_path: Path) -> None
 
 def test_report_renders_with_no_results(tmp_path: Path) -> None:
     out = tmp_path / "REPORT.md"
+    (tmp_path / "empty").mkdir()
     assert report.main(["--results", str(tmp_path / "empty"), "--out", str(out)]) == 0
     text = out.read_text()
     assert text.count("not run") >= 24 and "| TD3 | paper (best 3 of 10) | 740 | 380 | 45 | 285 | 455 | 950 |" in text
+
+
+def test_report_refuses_a_results_root_that_is_not_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        report.main(["--results", str(tmp_path / "reslts")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--results {tmp_path / 'reslts'} is not a folder" in err
+    assert not (tmp_path / "reslts").exists()  # nothing written for a typo
 
 
 def test_report_reads_real_runner_output_of_the_process_pool(tmp_path: Path) -> None:
