@@ -11,7 +11,8 @@ Every run writes into ``<results>/<grid>/<env>/<variant>/seed_<k>/``:
 - ``spec.json``: the fully resolved run (algorithm, hyperparameters after overrides, budget, eval settings);
   re-running with a different spec for the same folder is refused instead of mixing two experiments.
 - ``meta.json``: exact versions, git commit (``git_dirty``: the tree outside the results root differs from
-  it), host, command line, and a log of every start/resume.
+  it), host, command line, and a log of every start/resume. A resume under other package versions than the
+  attempt before it goes on, records them (``versions_changed``) and says so on stderr and in its status line.
 - ``episodes.csv``: ``timesteps, return, length, wall_s`` of every finished training episode (Monitor).
 - ``evals.csv``: periodic deterministic evaluations on a separate env (``mean_return`` ... ``returns``).
 - ``updates.csv.gz``: per-update diagnostics: ``kl_pi_old_pi_new`` (exact KL between the policy before and

@@ -85,6 +85,21 @@ def _results_pathspecs(results_root: Path | None) -> list[str]:
     return [f":(exclude){rel}" for rel in excluded]
 
 
+#: The packages whose versions a run records; a resume under other versions of any of them is flagged
+#: (:func:`changed_packages`), since the steps before and after it were computed by different code.
+PACKAGES = ("numpy", "torch", "gymnasium", "mujoco", "stable_baselines3", "sb3_contrib", "rl_zoo3", "sb3_offppo")
+
+
+def changed_packages(before: dict[str, Any], after: dict[str, Any]) -> dict[str, list[Any]]:
+    """``{name: [before, after]}`` for Python and each of :data:`PACKAGES` whose version differs between two
+    attempts' ``versions``. A name the earlier attempt did not record is not a change (older meta files)."""
+    return {
+        name: [before[name], after.get(name)]
+        for name in ("python", *PACKAGES)
+        if name in before and before[name] != after.get(name)
+    }
+
+
 def collect_versions(results_root: Path | None = None) -> dict[str, Any]:
     """Package versions, git commit, and the CPU with the instruction set torch dispatches to.
 
@@ -99,7 +114,7 @@ def collect_versions(results_root: Path | None = None) -> dict[str, Any]:
         "cpu": cpu_model(),
         "cpu_simd": cpu_simd_flags(),
     }
-    for mod in ("numpy", "torch", "gymnasium", "mujoco", "stable_baselines3", "sb3_contrib", "rl_zoo3", "sb3_offppo"):
+    for mod in PACKAGES:
         try:
             versions[mod] = getattr(importlib.import_module(mod), "__version__", "unknown")
         except Exception:  # a missing or broken optional package is recorded, not fatal

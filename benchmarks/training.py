@@ -11,6 +11,7 @@ import random
 import shutil
 import signal
 import socket
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,7 @@ import numpy as np
 
 from benchmarks.envs import add_action_noise, algo_class, evaluation_seed, make_env, make_eval_env, preprocess_hyperparams
 from benchmarks.grid_spec import RunSpec
-from benchmarks.provenance import collect_versions, command_line, utc_now
+from benchmarks.provenance import changed_packages, collect_versions, command_line, utc_now
 from benchmarks.storage import (
     atomic_write_json,
     csv_path,
@@ -459,6 +460,14 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
         replay = getattr(model, "replay_buffer", None)
         if replay is not None and hasattr(replay, "size"):
             attempt["replay_buffer_size"] = int(replay.size())
+        changed = changed_packages(meta["attempts"][-1].get("versions", {}), versions) if meta["attempts"] else {}
+        if changed:  # the run goes on (its steps so far are valid), but says its two halves ran different code
+            attempt["versions_changed"] = changed
+            print(
+                f"{spec.run_dir}: resumes at {start_timesteps} steps under other versions: {_changes(changed)}",
+                file=sys.stderr,
+                flush=True,
+            )
     meta["attempts"].append(attempt)
     atomic_write_json(meta_path, meta)
 
@@ -483,7 +492,7 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
         attempt["diverged"] = diverged
     atomic_write_json(meta_path, meta)
     if stopped:
-        return f"{spec.run_dir}: stopped at {attempt['to_timesteps']} steps (checkpoint written)"
+        return f"{spec.run_dir}: stopped at {attempt['to_timesteps']} steps (checkpoint written){_versions_note(attempt)}"
 
     recorder.write()
     if diverged is None:  # a diverged model holds NaN parameters: nothing worth loading
@@ -515,4 +524,15 @@ def _train(spec: RunSpec, run_dir: Path, root: Path, deadline: float | None, kee
             shutil.rmtree(run_dir / name, ignore_errors=True)
     if diverged is not None:
         return f"{spec.run_dir}: done, DIVERGED at {diverged['at_timesteps']} steps (recorded as finished)"
-    return f"{spec.run_dir}: done, {done['num_timesteps']} steps, {done['steps_per_s']:.0f} steps/s"
+    return f"{spec.run_dir}: done, {done['num_timesteps']} steps, {done['steps_per_s']:.0f} steps/s{_versions_note(attempt)}"
+
+
+def _changes(changed: dict[str, list[Any]]) -> str:
+    """``torch 2.12.0 -> 2.13.0, numpy 2.4.5 -> 2.4.6`` from :func:`changed_packages`."""
+    return ", ".join(f"{name} {before} -> {after}" for name, (before, after) in changed.items())
+
+
+def _versions_note(attempt: dict[str, Any]) -> str:
+    """``; resumed under other versions: torch 2.12.0 -> 2.13.0`` for an attempt that did, else ``""``."""
+    changed = attempt.get("versions_changed")
+    return f"; resumed under other versions: {_changes(changed)}" if changed else ""

@@ -7,6 +7,7 @@ import inspect
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -568,6 +569,30 @@ def test_a_stop_request_mid_run_checkpoints_and_the_next_call_continues(
     first, second = attempts(run_dir)
     assert second["from_timesteps"] == 512 and second["to_timesteps"] == 1536
     assert [e["timesteps"] for e in storage.read_csv_rows(run_dir / "evals.csv")] == [0, 512, 1024, 1536]
+
+
+def test_a_resume_under_other_package_versions_says_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sb3_offppo
+
+    spec, results, run_dir = _run_stopped_at_512_steps(tmp_path, monkeypatch)
+    meta = json.loads((run_dir / "meta.json").read_text())
+    meta["attempts"][0]["versions"]["sb3_offppo"] = "0.4.0"  # as if the first half ran under an older package
+    del meta["attempts"][0]["versions"]["mujoco"]  # a version an older meta did not record is not a change
+    storage.atomic_write_json(run_dir / "meta.json", meta)
+
+    monkeypatch.setattr(training, "stop_requested", lambda root, deadline: False)
+    status = training.run_one(spec.to_dict(), str(results))
+    assert re.fullmatch(
+        rf"g/CartPole-v1/ppo/seed_0: done, 1536 steps, \d+ steps/s; resumed under other versions: "
+        rf"sb3_offppo 0\.4\.0 -> {re.escape(sb3_offppo.__version__)}",
+        status,
+    ), status
+    assert "resumes at 512 steps under other versions: sb3_offppo 0.4.0 ->" in capsys.readouterr().err
+    first, second = attempts(run_dir)
+    assert second["versions_changed"] == {"sb3_offppo": ["0.4.0", sb3_offppo.__version__]}
+    assert "versions_changed" not in first
 
 
 def test_a_run_folder_with_another_spec_is_refused(tmp_path: Path) -> None:
