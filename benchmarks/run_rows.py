@@ -31,7 +31,7 @@ def run_row(run_dir: Path) -> str:
     attempts = attempts[first:]
     code = attempts[0]["versions"]["git_commit"][:7]
     for attempt in attempts[1:]:
-        code += f", resumed at {attempt['versions']['git_commit'][:7]} from {attempt['from_timesteps'] // 1000}k"
+        code += f", resumed at {attempt['versions']['git_commit'][:7]} from {attempt['from_timesteps'] / 1000:g}k"
     env_id, variant, seed = run_dir.parts[-3], run_dir.parts[-2], run_dir.parts[-1].removeprefix("seed_")
     mean, last, best = sum(returns) / len(returns), sum(returns[-WINDOW:]) / len(returns[-WINDOW:]), max(returns)
     return f"| {env_id} | {seed} | {variant} | {mean:.0f} | {last:.0f} | {best:.0f} | {done['steps_per_s']:.0f} | {code} |"

@@ -1247,9 +1247,13 @@ def test_run_rows_prints_a_finished_runs_notes_row(tmp_path: Path) -> None:
         {"from_timesteps": 0, "versions": {"git_commit": "aaaaaaa111"}},  # a start whose checkpoint was lost
         {"from_timesteps": 0, "versions": {"git_commit": "bbbbbbb222"}},
         {"from_timesteps": 450_000, "versions": {"git_commit": "ccccccc333"}},
+        {"from_timesteps": 608_935, "versions": {"git_commit": "ddddddd444"}},  # a stop's checkpoint: not a whole k
     ]
     (run_dir / "meta.json").write_text(json.dumps({"attempts": attempts}))
-    assert run_row(run_dir) == "| Hopper-v4 | 3 | offppo_reuse | 31 | 37 | 60 | 813 | bbbbbbb, resumed at ccccccc from 450k |"
+    assert run_row(run_dir) == (
+        "| Hopper-v4 | 3 | offppo_reuse | 31 | 37 | 60 | 813 | bbbbbbb, resumed at ccccccc from 450k, "
+        "resumed at ddddddd from 608.935k |"
+    )
 
 
 def test_a_grids_notes_stay_inside_its_section_of_the_report() -> None:
