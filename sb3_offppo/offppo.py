@@ -37,7 +37,7 @@ from sb3_offppo.objective import (
     weight_quantiles,
 )
 from sb3_offppo.std_bound import LogStdBoundMixin
-from sb3_offppo.step_size import AdaptiveStepSizeMixin
+from sb3_offppo.step_size import AdaptiveStepSizeMixin, _is_number, _is_real
 from sb3_offppo.terminal_observation import ORIGINAL_TERMINAL_OBSERVATION_KEY, keep_original_terminal_observations
 from sb3_offppo.vtrace import successor_values, vtrace
 
@@ -110,8 +110,7 @@ def _check_float(name: str, value: Any, low: float, high: float, low_open: bool 
     truncation, no early stop: what PPO's ``max_grad_norm`` and ``target_kl`` accept)."""
     if callable(value):
         return  # schedules are checked when evaluated by SB3
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    ok = ok and not np.isnan(value) and (not finite or np.isfinite(value))
+    ok = _is_number(value) if finite else _is_real(value) and not np.isnan(value)
     ok = ok and (value > low if low_open else value >= low) and value <= high
     if not ok:
         bracket = "(" if low_open else "["

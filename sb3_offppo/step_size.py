@@ -108,10 +108,14 @@ class AdaptiveStepSize:
         return scale
 
 
+def _is_real(value: Any) -> bool:
+    """A real number, numpy's scalars included (as PPO takes them); not a bool. It may be ``nan`` or ``inf``."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _is_number(value: Any) -> bool:
     """A finite real number, numpy's scalars included (as PPO takes them); not a bool."""
-    real = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    return real and math.isfinite(value)
+    return _is_real(value) and math.isfinite(value)
 
 
 class AdaptiveStepSizeMixin:

@@ -377,6 +377,7 @@ def test_identity_env_is_solved() -> None:
         (dict(gamma=float("nan")), "gamma"),
         (dict(learning_rate=float("inf")), "learning_rate"),
         (dict(clip_range=float("inf")), "clip_range"),
+        (dict(max_grad_norm=float("nan")), "max_grad_norm"),  # inf is allowed there (no clipping), nan is not
         (dict(batch_size=np.bool_(True)), "batch_size"),
         (dict(n_epochs=np.float64(2.0)), "n_epochs"),
         (dict(rollout_buffer_class=object), "rollout_buffer_class.*buffer_size"),  # PPO's: says what to use instead
