@@ -10,6 +10,7 @@ import pathlib
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
@@ -70,6 +71,10 @@ def main(argv: list[str] | None = None) -> pathlib.Path:
     )
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("quickstart"), help="output folder")
     args = parser.parse_args(argv)
+    try:  # a mistyped id fails here, with gymnasium's suggestion, before the output folder is made
+        gym.spec(args.env)
+    except gym.error.Error as exc:
+        parser.error(f"--env {args.env}: {exc}")
 
     th.set_num_threads(1)  # small MLPs train fastest on one thread
     args.out.mkdir(parents=True, exist_ok=True)

@@ -36,3 +36,11 @@ def test_quickstart_refuses_timesteps_below_one(tmp_path: Path, timesteps: str, 
     assert exit_info.value.code == 2
     assert f"--timesteps: must be an integer >= 1, got '{timesteps}'" in capsys.readouterr().err
     assert not (tmp_path / "offppo_Pendulum-v1.zip").exists()
+
+
+def test_quickstart_refuses_an_unknown_env_before_its_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--env", "Hoper-v4", "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 2
+    assert "--env Hoper-v4: Environment `Hoper` doesn't exist. Did you mean: `Hopper`?" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
