@@ -13,6 +13,7 @@ five, its maximum, ``done.json``'s ``steps_per_s``, and the commit of each attem
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 from benchmarks.efficiency import WINDOW
@@ -37,12 +38,20 @@ def run_row(run_dir: Path) -> str:
     return f"| {env_id} | {seed} | {variant} | {mean:.0f} | {last:.0f} | {best:.0f} | {done['steps_per_s']:.0f} | {code} |"
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
+    """Rows of the finished folders; an unfinished one (a glob over a grid catches them) is named on stderr and
+    skipped, and the exit status is then 1."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dirs", nargs="+", type=Path)
+    skipped = 0
     for run_dir in parser.parse_args(argv).run_dirs:
-        print(run_row(run_dir))
+        try:
+            print(run_row(run_dir))
+        except ValueError as exc:
+            print(f"skipped: {exc}", file=sys.stderr)
+            skipped += 1
+    return 1 if skipped else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

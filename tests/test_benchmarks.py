@@ -1256,6 +1256,23 @@ def test_run_rows_prints_a_finished_runs_notes_row(tmp_path: Path) -> None:
     )
 
 
+def test_run_rows_skips_an_unfinished_folder_and_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks import run_rows
+
+    finished, unfinished = tmp_path / "Hopper-v4" / "ppo" / "seed_0", tmp_path / "Hopper-v4" / "ppo" / "seed_1"
+    for run_dir in (finished, unfinished):
+        run_dir.mkdir(parents=True)
+        (run_dir / "evals.csv").write_text("timesteps,mean_return\n0,10.0\n1000,30.0\n")
+    (finished / "done.json").write_text(json.dumps({"steps_per_s": 700.0}))
+    attempt = {"from_timesteps": 0, "versions": {"git_commit": "abc1234"}}
+    (finished / "meta.json").write_text(json.dumps({"attempts": [attempt]}))
+    assert run_rows.main([str(unfinished), str(finished)]) == 1
+    out, err = capsys.readouterr()
+    assert out == "| Hopper-v4 | 0 | ppo | 20 | 20 | 30 | 700 | abc1234 |\n"
+    assert err == f"skipped: {unfinished} is not a finished run (no done.json)\n"
+    assert run_rows.main([str(finished)]) == 0
+
+
 def test_a_grids_notes_stay_inside_its_section_of_the_report() -> None:
     """A notes.md's "## x" sections are nested under the report's "### Notes" (they would otherwise end the grid's
     "## Grid" section); the shallowest heading becomes level 4, deeper ones keep their depth below it, code blocks
