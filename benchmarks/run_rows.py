@@ -15,6 +15,7 @@ import csv
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from benchmarks.efficiency import WINDOW
 
@@ -26,16 +27,23 @@ def run_row(run_dir: Path) -> str:
     with open(run_dir / "evals.csv") as f:
         returns = [float(row["mean_return"]) for row in csv.DictReader(f)]
     done = json.loads((run_dir / "done.json").read_text())
-    attempts = json.loads((run_dir / "meta.json").read_text())["attempts"]
+    meta = json.loads((run_dir / "meta.json").read_text())
+    attempts = meta["attempts"]
+    # An older folder's attempts keep no versions of their own; meta.json's top-level ones are the last attempt's.
+    attempts[-1] = {"versions": meta.get("versions", {}), **attempts[-1]}
     # The last start from step 0 begins the run the folder holds; later attempts resumed it.
     first = max(i for i, attempt in enumerate(attempts) if attempt.get("from_timesteps") == 0)
-    attempts = attempts[first:]
-    code = attempts[0]["versions"]["git_commit"][:7]
-    for attempt in attempts[1:]:
-        code += f", resumed at {attempt['versions']['git_commit'][:7]} from {attempt['from_timesteps'] / 1000:g}k"
+    code = _commit(attempts[first])
+    for attempt in attempts[first + 1 :]:
+        code += f", resumed at {_commit(attempt)} from {attempt['from_timesteps'] / 1000:g}k"
     env_id, variant, seed = run_dir.parts[-3], run_dir.parts[-2], run_dir.parts[-1].removeprefix("seed_")
     mean, last, best = sum(returns) / len(returns), sum(returns[-WINDOW:]) / len(returns[-WINDOW:]), max(returns)
     return f"| {env_id} | {seed} | {variant} | {mean:.0f} | {last:.0f} | {best:.0f} | {done['steps_per_s']:.0f} | {code} |"
+
+
+def _commit(attempt: dict[str, Any]) -> str:
+    commit = (attempt.get("versions") or {}).get("git_commit")
+    return commit[:7] if commit else "unrecorded"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1271,6 +1271,12 @@ def test_run_rows_skips_an_unfinished_folder_and_says_so(tmp_path: Path, capsys:
     assert out == "| Hopper-v4 | 0 | ppo | 20 | 20 | 30 | 700 | abc1234 |\n"
     assert err == f"skipped: {unfinished} is not a finished run (no done.json)\n"
     assert run_rows.main([str(finished)]) == 0
+    capsys.readouterr()
+    # An older folder: its attempts keep no versions; meta.json's own are the last attempt's.
+    older = {"attempts": [{"from_timesteps": 0}, {"from_timesteps": 186_979}], "versions": {"git_commit": "ea606ec03c"}}
+    (finished / "meta.json").write_text(json.dumps(older))
+    assert run_rows.main([str(finished)]) == 0
+    assert capsys.readouterr().out.endswith("| 700 | unrecorded, resumed at ea606ec from 186.979k |\n")
 
 
 def test_a_grids_notes_stay_inside_its_section_of_the_report() -> None:
