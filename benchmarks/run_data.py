@@ -125,14 +125,18 @@ def grid_seeds(grid: dict[str, Any], env_id: str) -> set[int]:
 CPU_NOT_RECORDED = "not recorded (attempts from before the runner recorded the CPU)"
 
 
-def run_cpus(run: Run) -> list[str]:
-    """The CPU of each attempt that the run's steps come from (``meta.json``): the model name with torch's
-    SIMD level, or ``CPU_NOT_RECORDED`` for attempts from before the runner recorded it. An attempt that
-    started from step 0 (its checkpoint was lost) discards the attempts before it, so they are left out."""
-    attempts = list(run.meta.get("attempts", []))
+def held_attempts(attempts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The attempts (``meta.json``'s, in order) that the run's steps come from: an attempt that started from
+    step 0 (its checkpoint was lost) discards the attempts before it, so they are left out."""
     restarts = [i for i, a in enumerate(attempts) if a.get("from_timesteps") == 0]
+    return attempts[restarts[-1] if restarts else 0 :]
+
+
+def run_cpus(run: Run) -> list[str]:
+    """The CPU of each of the run's :func:`held_attempts`: the model name with torch's SIMD level, or
+    ``CPU_NOT_RECORDED`` for attempts from before the runner recorded it."""
     labels = []
-    for attempt in attempts[restarts[-1] if restarts else 0 :] or [{}]:
+    for attempt in held_attempts(list(run.meta.get("attempts", []))) or [{}]:
         versions = attempt.get("versions", {})
         cpu, simd = versions.get("cpu"), versions.get("torch_cpu_capability")
         labels.append(CPU_NOT_RECORDED if not cpu else f"{cpu} ({simd})" if simd else str(cpu))

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.efficiency import WINDOW
+from benchmarks.run_data import held_attempts
 
 
 def run_row(run_dir: Path) -> str:
@@ -31,10 +32,9 @@ def run_row(run_dir: Path) -> str:
     attempts = meta["attempts"]
     # An older folder's attempts keep no versions of their own; meta.json's top-level ones are the last attempt's.
     attempts[-1] = {"versions": meta.get("versions", {}), **attempts[-1]}
-    # The last start from step 0 begins the run the folder holds; later attempts resumed it.
-    first = max(i for i, attempt in enumerate(attempts) if attempt.get("from_timesteps") == 0)
-    code = _commit(attempts[first])
-    for attempt in attempts[first + 1 :]:
+    first, *resumes = held_attempts(attempts)
+    code = _commit(first)
+    for attempt in resumes:
         code += f", resumed at {_commit(attempt)} from {attempt['from_timesteps'] / 1000:g}k"
     env_id, variant, seed = run_dir.parts[-3], run_dir.parts[-2], run_dir.parts[-1].removeprefix("seed_")
     mean, last, best = sum(returns) / len(returns), sum(returns[-WINDOW:]) / len(returns[-WINDOW:]), max(returns)
